@@ -1,0 +1,3 @@
+add_executable(vision-nav main.cpp)
+target_link_libraries(vision-nav PRIVATE vn_core CLI11::CLI11 vn_options)
+install(TARGETS vision-nav RUNTIME DESTINATION bin)

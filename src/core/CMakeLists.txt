@@ -1,0 +1,3 @@
+vn_module(core
+  SOURCES result.cpp time.cpp records.cpp
+  DEPS Eigen3::Eigen fmt::fmt tl::expected opencv_core)
