@@ -1,0 +1,17 @@
+# libFuzzer targets, one folder each (fuzz/<target>/ with a CMakeLists.txt calling vn_fuzz and a
+# seed corpus in fuzz/corpus/<target>/). Needs clang: CC=clang CXX=clang++ -DVN_FUZZ=ON.
+function(vn_fuzz name)
+  cmake_parse_arguments(ARG "" "" "SOURCES;DEPS" ${ARGN})
+  add_executable(${name} ${ARG_SOURCES})
+  target_compile_options(${name} PRIVATE -fsanitize=fuzzer,address,undefined)
+  target_link_options(${name} PRIVATE -fsanitize=fuzzer,address,undefined)
+  target_link_libraries(${name} PRIVATE ${ARG_DEPS})
+  set_property(GLOBAL APPEND PROPERTY VN_FUZZ_TARGETS ${name})
+endfunction()
+file(GLOB VN_FUZZ_DIRS LIST_DIRECTORIES true ${CMAKE_CURRENT_SOURCE_DIR}/*)
+list(SORT VN_FUZZ_DIRS)
+foreach(dir IN LISTS VN_FUZZ_DIRS)
+  if(EXISTS ${dir}/CMakeLists.txt)
+    add_subdirectory(${dir})
+  endif()
+endforeach()
