@@ -1,3 +1,3 @@
 vn_module(core
-  SOURCES result.cpp time.cpp records.cpp
-  DEPS Eigen3::Eigen fmt::fmt tl::expected opencv_core)
+  SOURCES result.cpp time.cpp records.cpp config.cpp fs.cpp
+  DEPS Eigen3::Eigen fmt::fmt tl::expected opencv_core yaml-cpp)

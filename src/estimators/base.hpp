@@ -1,0 +1,47 @@
+#pragma once
+// Estimator interface: turns frames + IMU + range/scale into EstimatorOutput. Pure: no I/O,
+// no clocks (every input carries its own time).
+
+#include <memory>
+#include <optional>
+#include <string_view>
+
+#include "core/camera.hpp"
+#include "core/config.hpp"
+#include "core/records.hpp"
+#include "core/result.hpp"
+
+namespace vn::estimators {
+
+/// What an estimator is built from: the validated config and the loaded camera calibration(s).
+struct EstimatorParams {
+  Config config;                      ///< the effective config
+  CameraCalibration camera;           ///< primary camera (placeholder until calibrated)
+  std::optional<CameraCalibration> secondary_camera;  ///< hybrid's second camera
+};
+
+/// Base of every estimator. Inputs arrive in time order per stream; frames drive outputs.
+class Estimator {
+ public:
+  virtual ~Estimator() = default;
+  Estimator() = default;
+  Estimator(const Estimator&) = delete;
+  Estimator& operator=(const Estimator&) = delete;
+
+  /// Registry key; equals the class's static kId.
+  [[nodiscard]] virtual std::string_view id() const = 0;
+  /// Feeds one IMU sample (body frame, local monotonic time).
+  virtual void add_imu(const ImuSample& sample) = 0;
+  /// Feeds one rangefinder reading.
+  virtual void add_range(const RangeReading& reading) = 0;
+  /// Feeds a height pick from the scale ladder (rangefinder-free flow).
+  virtual void add_scale(const ScalePick& pick, int64_t t_ns) = 0;
+  /// Feeds one camera frame; returns an output when one is due (output rate), else nullopt.
+  virtual std::optional<EstimatorOutput> add_frame(const Frame& frame) = 0;
+  /// Current state.
+  [[nodiscard]] virtual EstimatorState state() const = 0;
+  /// Drops all history and starts from init (bumps the reset counter where there is one).
+  virtual void reset() = 0;
+};
+
+}  // namespace vn::estimators
