@@ -1,0 +1,3 @@
+vn_module(imu
+  SOURCES time_aligner.cpp
+  DEPS vn_core)
