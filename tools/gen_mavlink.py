@@ -1,0 +1,250 @@
+#!/usr/bin/env python3
+"""Generates src/mavlink/generated/messages.{hpp,cpp} from the MAVLink XML definitions.
+
+Run once by hand when the message list changes; the build uses the committed output and never
+needs the XML:  python3 tools/gen_mavlink.py /work/shared/spec/mavlink src/mavlink/generated
+  clang-format -i src/mavlink/generated/*
+Layout rules (MAVLink v2): base fields sorted by element size (8,4,2,1), stable; extension fields
+after, in XML order; CRC_EXTRA over "NAME " + "type name " (+ array length byte) of base fields.
+"""
+import os
+import re
+import sys
+import xml.etree.ElementTree as ET
+
+MESSAGES = [
+    "HEARTBEAT", "SYSTEM_TIME", "PARAM_REQUEST_READ", "PARAM_VALUE", "PARAM_SET", "GPS_RAW_INT",
+    "RAW_IMU", "ATTITUDE", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "SET_GPS_GLOBAL_ORIGIN",
+    "VFR_HUD", "COMMAND_LONG", "COMMAND_ACK", "OPTICAL_FLOW", "VISION_POSITION_ESTIMATE",
+    "VISION_SPEED_ESTIMATE", "OPTICAL_FLOW_RAD", "SIM_STATE", "TIMESYNC", "SCALED_IMU2",
+    "DISTANCE_SENSOR", "EKF_STATUS_REPORT", "STATUSTEXT", "ODOMETRY",
+]
+ENUMS = [
+    "MAV_TYPE", "MAV_AUTOPILOT", "MAV_STATE", "MAV_MODE_FLAG", "MAV_FRAME", "MAV_DISTANCE_SENSOR",
+    "MAV_SENSOR_ORIENTATION", "MAV_PARAM_TYPE", "MAV_RESULT", "MAV_SEVERITY", "MAV_ESTIMATOR_TYPE",
+    "GPS_FIX_TYPE", "EKF_STATUS_FLAGS",
+]
+FILES = ["minimal.xml", "standard.xml", "common.xml", "ardupilotmega.xml"]
+
+TYPES = {  # xml type -> (C++ type, size, FieldType enumerator)
+    "uint8_t": ("uint8_t", 1, "kU8"), "int8_t": ("int8_t", 1, "kI8"),
+    "uint16_t": ("uint16_t", 2, "kU16"), "int16_t": ("int16_t", 2, "kI16"),
+    "uint32_t": ("uint32_t", 4, "kU32"), "int32_t": ("int32_t", 4, "kI32"),
+    "uint64_t": ("uint64_t", 8, "kU64"), "int64_t": ("int64_t", 8, "kI64"),
+    "float": ("float", 4, "kF32"), "double": ("double", 8, "kF64"), "char": ("char", 1, "kChar"),
+}
+
+
+def crc_accumulate(byte, crc):
+    tmp = byte ^ (crc & 0xFF)
+    tmp = (tmp ^ (tmp << 4)) & 0xFF
+    return ((crc >> 8) ^ (tmp << 8) ^ (tmp << 3) ^ (tmp >> 4)) & 0xFFFF
+
+
+def crc_extra(name, base_fields):
+    crc = 0xFFFF
+    def add(s):
+        nonlocal crc
+        for b in s.encode():
+            crc = crc_accumulate(b, crc)
+    add(name + " ")
+    for f in base_fields:
+        add(f["crc_type"] + " ")
+        add(f["name"] + " ")
+        if f["array"]:
+            crc = crc_accumulate(f["array"], crc)
+    return (crc & 0xFF) ^ (crc >> 8)
+
+
+def camel(name):
+    return "".join(p.capitalize() for p in name.lower().split("_"))
+
+
+def unit_suffix(name, units):
+    if not units:
+        return name
+    s = re.sub(r"[^A-Za-z0-9]+", "_", units.replace("%", "pct").replace("/s/s", "/s2"))
+    s = s.strip("_")
+    if not s:
+        return name
+    if name.endswith("_" + s) or name.endswith(s) or (units == "us" and name.endswith("usec")):
+        return name
+    return name + "_" + s
+
+
+def parse(spec_dir):
+    msgs, enums = {}, {}
+    for fn in FILES:
+        root = ET.parse(os.path.join(spec_dir, fn)).getroot()
+        for m in root.iter("message"):
+            fields, ext = [], False
+            for child in m:
+                if child.tag == "extensions":
+                    ext = True
+                elif child.tag == "field":
+                    t = child.get("type")
+                    array = 0
+                    mm = re.match(r"(\w+)\[(\d+)\]", t)
+                    if mm:
+                        t, array = mm.group(1), int(mm.group(2))
+                    crc_type = t
+                    if t == "uint8_t_mavlink_version":
+                        t = crc_type = "uint8_t"
+                    fields.append(dict(name=child.get("name"), type=t, crc_type=crc_type,
+                                       array=array, ext=ext, units=child.get("units", ""),
+                                       desc=" ".join((child.text or "").split())))
+            msgs[m.get("name")] = dict(id=int(m.get("id")), name=m.get("name"), fields=fields)
+        for e in root.iter("enum"):
+            entries = enums.setdefault(e.get("name"), [])
+            for en in e.iter("entry"):
+                entries.append((en.get("name"), int(en.get("value"), 0)))
+    return msgs, enums
+
+
+def layout(msg):
+    base = [f for f in msg["fields"] if not f["ext"]]
+    ext = [f for f in msg["fields"] if f["ext"]]
+    base = sorted(base, key=lambda f: -TYPES[f["type"]][1])  # Python's sort is stable
+    off = 0
+    for f in base + ext:
+        f["offset"] = off
+        off += TYPES[f["type"]][1] * max(1, f["array"])
+        f["cpp"] = unit_suffix(f["name"], f["units"])
+    min_len = sum(TYPES[f["type"]][1] * max(1, f["array"]) for f in base)
+    return base, ext, min_len, off
+
+
+def main():
+    spec_dir, out_dir = sys.argv[1], sys.argv[2]
+    msgs, enums = parse(spec_dir)
+    chosen = sorted((msgs[n] for n in MESSAGES), key=lambda m: m["id"])
+    h, c = [], []
+    h.append("#pragma once\n// GENERATED by tools/gen_mavlink.py from the MAVLink XML (minimal, standard, common,\n"
+             "// ardupilotmega). Do not edit; rerun the generator. Field names carry the XML unit as a\n"
+             "// suffix (lat_degE7, roll_rad); FieldInfo::xml_name keeps the wire name.\n")
+    h.append("#include <array>\n#include <cstddef>\n#include <cstdint>\n#include <optional>\n#include <span>\n"
+             "#include <string_view>\n#include <variant>\n\nnamespace vn::mavlink {\n")
+    h.append("/// Largest MAVLink payload.\ninline constexpr size_t kMaxPayloadLen = 255;\n"
+             "/// A payload buffer: always full size so decoding can read zero-filled bytes past a truncated end.\n"
+             "using PayloadBuffer = std::array<uint8_t, kMaxPayloadLen>;\n")
+    h.append("/// Wire type of one field element.\nenum class FieldType : uint8_t { kU8, kI8, kU16, kI16, kU32, kI32, kU64, kI64, kF32, kF64, kChar };\n")
+    h.append("/// One field as laid out on the wire.\nstruct FieldInfo {\n"
+             "  std::string_view xml_name;  ///< name in the XML (and in other implementations)\n"
+             "  std::string_view cpp_name;  ///< member name in our struct (unit-suffixed)\n"
+             "  std::string_view xml_type;  ///< element type as CRC_EXTRA spells it (\"uint8_t\")\n"
+             "  FieldType type;             ///< element type\n"
+             "  uint8_t array_len;          ///< 0 for a scalar, else element count\n"
+             "  uint8_t offset;             ///< byte offset in the payload\n"
+             "  bool extension;             ///< MAVLink 2 extension (not in CRC_EXTRA)\n"
+             "  std::string_view units;     ///< XML units attribute, may be empty\n};\n")
+    h.append("/// One message's layout.\nstruct MessageInfo {\n"
+             "  uint32_t id;                         ///< message id\n"
+             "  std::string_view name;               ///< XML name\n"
+             "  uint8_t crc_extra;                   ///< seed byte folded into the frame CRC\n"
+             "  uint8_t min_len;                     ///< base (v1) payload length\n"
+             "  uint8_t max_len;                     ///< with extensions\n"
+             "  std::span<const FieldInfo> fields;   ///< wire order\n};\n")
+    h.append("/// CRC seed and lengths of any message in the XML (also those we do not decode).\n"
+             "struct CrcEntry {\n  uint32_t id;         ///< message id\n  uint8_t crc_extra;   ///< CRC seed\n"
+             "  uint8_t min_len;     ///< base payload length\n  uint8_t max_len;     ///< with extensions\n};\n"
+             "/// CRC entry of any message id in the XML files, or nullptr.\nconst CrcEntry* find_crc_entry(uint32_t id);\n")
+    h.append("/// Layout of a message id we know, or nullptr.\nconst MessageInfo* find_message_info(uint32_t id);\n"
+             "/// All messages we know, by id.\nstd::span<const MessageInfo> all_message_infos();\n\n")
+    h.append("// Enumerations (values from the XML; only those this project uses).\n")
+    for en in ENUMS:
+        h.append(f"// {en}\n")
+        for name, val in enums[en]:
+            h.append(f"inline constexpr uint32_t {name} = {val};\n")
+    h.append("\n")
+    for m in chosen:
+        base, ext, min_len, max_len = layout(m)
+        cls = camel(m["name"])
+        m["cls"] = cls
+        h.append(f"/// {m['name']} (id {m['id']}).\nstruct {cls} {{\n")
+        h.append(f"  static constexpr uint32_t kId = {m['id']};\n")
+        h.append(f"  static constexpr std::string_view kName = \"{m['name']}\";\n")
+        h.append(f"  static constexpr uint8_t kCrcExtra = {crc_extra(m['name'], base)};\n")
+        h.append(f"  static constexpr uint8_t kMinLen = {min_len};\n  static constexpr uint8_t kMaxLen = {max_len};\n")
+        for f in m["fields"]:  # declaration in XML order for readability
+            ct = TYPES[f["type"]][0]
+            decl = f"std::array<{ct}, {f['array']}> {f['cpp']}{{}};" if f["array"] else f"{ct} {f['cpp']}{{0}};"
+            d = f["desc"].replace("*/", "")
+            d = d if len(d) <= 70 else d[:d.rfind(" ", 0, 70)] + " ..."
+            unit = f" [{f['units']}]" if f["units"] else ""
+            ex = " (ext)" if f["ext"] else ""
+            h.append(f"  {decl}  ///<{unit}{ex} {d}\n")
+        h.append("};\n")
+        h.append(f"/// Writes the full payload of {m['name']} (untruncated); returns kMaxLen.\n"
+                 f"size_t encode_payload(const {cls}& m, PayloadBuffer& out);\n"
+                 f"/// Reads {m['name']} from a zero-filled payload buffer.\n"
+                 f"void decode_payload(const PayloadBuffer& in, {cls}& m);\n")
+        for const in ("const ", ""):
+            h.append(f"/// Calls f(FieldInfo, member) for every field in wire order.\n"
+                     f"template <class F>\nvoid for_each_field({const}{cls}& m, F&& f) {{\n"
+                     f"  const MessageInfo& info = *find_message_info({cls}::kId);\n")
+            for i, f in enumerate(base + ext):
+                h.append(f"  f(info.fields[{i}], m.{f['cpp']});\n")
+            h.append("}\n")
+        h.append("\n")
+        # .cpp
+        c.append(f"constexpr FieldInfo k{cls}Fields[] = {{\n")
+        for f in base + ext:
+            c.append(f"    {{\"{f['name']}\", \"{f['cpp']}\", \"{f['crc_type']}\", FieldType::{TYPES[f['type']][2]}, "
+                     f"{f['array']}, {f['offset']}, {'true' if f['ext'] else 'false'}, \"{f['units']}\"}},\n")
+        c.append("};\n")
+        c.append(f"size_t encode_payload(const {cls}& m, PayloadBuffer& out) {{\n  out.fill(0);\n")
+        for f in base + ext:
+            c.append(f"  wire::put(out.data() + {f['offset']}, m.{f['cpp']});\n")
+        c.append(f"  return {cls}::kMaxLen;\n}}\n")
+        c.append(f"void decode_payload(const PayloadBuffer& in, {cls}& m) {{\n")
+        for f in base + ext:
+            c.append(f"  wire::get(in.data() + {f['offset']}, m.{f['cpp']});\n")
+        c.append("}\n\n")
+    # variant
+    h.append("/// Any message we know.\nusing Message = std::variant<" + ", ".join(m["cls"] for m in chosen) + ">;\n")
+    h.append("/// Decodes a payload of a known id; nullopt for an id we do not know.\n"
+             "std::optional<Message> decode_message(uint32_t id, const PayloadBuffer& payload);\n"
+             "/// Writes the full payload of any message; returns its id and kMaxLen.\n"
+             "size_t encode_message(const Message& msg, PayloadBuffer& out, uint32_t& id);\n")
+    h.append("\n}  // namespace vn::mavlink\n")
+
+    cc = ["// GENERATED by tools/gen_mavlink.py. Do not edit.\n#include \"mavlink/generated/messages.hpp\"\n\n"
+          "#include <algorithm>\n\n#include \"mavlink/wire.hpp\"\n\nnamespace vn::mavlink {\nnamespace {\n"]
+    cc += [x for x in c if x.startswith("constexpr FieldInfo") or x.startswith("    {") or x == "};\n"]
+    cc.append("constexpr MessageInfo kInfos[] = {\n")
+    for m in chosen:
+        base, ext, min_len, max_len = layout(m)
+        cc.append(f"    {{{m['id']}, \"{m['name']}\", {crc_extra(m['name'], base)}, {min_len}, {max_len}, k{m['cls']}Fields}},\n")
+    cc.append("};\n")
+    cc.append("// Every message in the XML files, so frames we do not decode can still be CRC-checked.\n"
+              "constexpr CrcEntry kCrcTable[] = {\n")
+    for m in sorted(msgs.values(), key=lambda m: m["id"]):
+        base, ext, min_len, max_len = layout(m)
+        cc.append(f"    {{{m['id']}, {crc_extra(m['name'], base)}, {min_len}, {max_len}}},\n")
+    cc.append("};\n}  // namespace\n\n")
+    cc.append("const CrcEntry* find_crc_entry(uint32_t id) {\n"
+              "  const auto* it = std::lower_bound(std::begin(kCrcTable), std::end(kCrcTable), id,\n"
+              "                                    [](const CrcEntry& a, uint32_t b) { return a.id < b; });\n"
+              "  return (it != std::end(kCrcTable) && it->id == id) ? it : nullptr;\n}\n")
+    cc.append("const MessageInfo* find_message_info(uint32_t id) {\n"
+              "  const auto* it = std::lower_bound(std::begin(kInfos), std::end(kInfos), id,\n"
+              "                                    [](const MessageInfo& a, uint32_t b) { return a.id < b; });\n"
+              "  return (it != std::end(kInfos) && it->id == id) ? it : nullptr;\n}\n"
+              "std::span<const MessageInfo> all_message_infos() { return kInfos; }\n\n")
+    cc += [x for x in c if not (x.startswith("constexpr FieldInfo") or x.startswith("    {") or x == "};\n")]
+    cc.append("std::optional<Message> decode_message(uint32_t id, const PayloadBuffer& payload) {\n  switch (id) {\n")
+    for m in chosen:
+        cc.append(f"    case {m['cls']}::kId: {{\n      {m['cls']} m;\n      decode_payload(payload, m);\n      return Message{{m}};\n    }}\n")
+    cc.append("    default: return std::nullopt;\n  }\n}\n")
+    cc.append("size_t encode_message(const Message& msg, PayloadBuffer& out, uint32_t& id) {\n"
+              "  return std::visit([&](const auto& m) {\n    id = std::decay_t<decltype(m)>::kId;\n"
+              "    return encode_payload(m, out);\n  }, msg);\n}\n")
+    cc.append("\n}  // namespace vn::mavlink\n")
+    with open(os.path.join(out_dir, "messages.hpp"), "w") as fh:
+        fh.write("".join(h))
+    with open(os.path.join(out_dir, "messages.cpp"), "w") as fh:
+        fh.write("".join(cc))
+
+
+if __name__ == "__main__":
+    main()
