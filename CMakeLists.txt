@@ -24,13 +24,7 @@ include(cmake/Module.cmake)
 
 # Modules under src/: each folder with a CMakeLists.txt defines vn_<folder>. Globbed so that a new
 # module is one folder, not an edit here; CMake resolves link names after all folders are read.
-file(GLOB VN_MODULE_DIRS LIST_DIRECTORIES true ${CMAKE_SOURCE_DIR}/src/*)
-list(SORT VN_MODULE_DIRS)
-foreach(dir IN LISTS VN_MODULE_DIRS)
-  if(EXISTS ${dir}/CMakeLists.txt)
-    add_subdirectory(${dir})
-  endif()
-endforeach()
+vn_add_subdirs(${CMAKE_SOURCE_DIR}/src/*)
 
 add_subdirectory(apps)
 

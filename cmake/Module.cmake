@@ -48,3 +48,17 @@ function(vn_bench name)
   add_executable(${name} ${ARG_SOURCES})
   target_link_libraries(${name} PRIVATE ${ARG_DEPS} benchmark::benchmark vn_options)
 endfunction()
+
+# vn_add_subdirs(GLOB_PATTERNS...): adds every matching folder that has a CMakeLists.txt, except
+# those whose name is in VN_SKIP_DIRS (a developer convenience for building part of the tree).
+set(VN_SKIP_DIRS "" CACHE STRING "Folder names under src/, tests/unit/, bench/, fuzz/ to skip")
+function(vn_add_subdirs)
+  file(GLOB dirs LIST_DIRECTORIES true ${ARGN})
+  list(SORT dirs)
+  foreach(dir IN LISTS dirs)
+    get_filename_component(name ${dir} NAME)
+    if(EXISTS ${dir}/CMakeLists.txt AND NOT name IN_LIST VN_SKIP_DIRS)
+      add_subdirectory(${dir})
+    endif()
+  endforeach()
+endfunction()
