@@ -1,0 +1,3 @@
+vn_module(flow
+  SOURCES flow_processor.cpp
+  DEPS vn_core opencv_core opencv_imgproc opencv_video opencv_calib3d opencv_features2d)
