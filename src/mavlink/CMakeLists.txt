@@ -1,3 +1,3 @@
 vn_module(mavlink
-  SOURCES generated/messages.cpp crc.cpp codec.cpp
-  DEPS vn_core fmt::fmt tl::expected)
+  SOURCES generated/messages.cpp crc.cpp codec.cpp link_url.cpp link.cpp
+  DEPS vn_core fmt::fmt tl::expected Threads::Threads)
