@@ -1,0 +1,3 @@
+vn_test(test_capture
+  SOURCES test_convert.cpp test_sequencer.cpp test_v4l2.cpp
+  DEPS vn_capture)
