@@ -2,6 +2,7 @@ find_package(PkgConfig REQUIRED)
 pkg_check_modules(TURBOJPEG REQUIRED IMPORTED_TARGET libturbojpeg)
 
 vn_module(capture
-  SOURCES base.cpp convert.cpp v4l2_device.cpp v4l2_source.cpp
+  SOURCES base.cpp convert.cpp v4l2_device.cpp v4l2_source.cpp dataset.cpp dataset_source.cpp
+          dataset_recorder.cpp
   DEPS vn_core PkgConfig::TURBOJPEG opencv_core opencv_imgproc opencv_imgcodecs opencv_videoio
-       fmt::fmt Threads::Threads)
+       yaml-cpp fmt::fmt Threads::Threads)

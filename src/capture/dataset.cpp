@@ -1,0 +1,193 @@
+#include "capture/dataset.hpp"
+
+#include <fmt/format.h>
+#include <yaml-cpp/yaml.h>
+
+#include <charconv>
+#include <fstream>
+#include <sstream>
+
+#include "core/fs.hpp"
+
+namespace vn::capture {
+namespace {
+
+bool parse_i64(const std::string& s, int64_t& out) {
+  const auto* end = s.data() + s.size();
+  auto [p, ec] = std::from_chars(s.data(), end, out);
+  return ec == std::errc() && p == end;
+}
+
+bool parse_f64(const std::string& s, double& out) {
+  const auto* end = s.data() + s.size();
+  auto [p, ec] = std::from_chars(s.data(), end, out);
+  return ec == std::errc() && p == end;
+}
+
+std::vector<double> yaml_doubles(const YAML::Node& n) {
+  std::vector<double> v;
+  if (!n || !n.IsSequence()) return v;
+  for (const auto& e : n) v.push_back(e.as<double>());
+  return v;
+}
+
+}  // namespace
+
+std::filesystem::path DatasetLayout::cam_dir(int camera) const {
+  return mav0() / fmt::format("cam{}", camera);
+}
+
+std::vector<std::string> split_csv_line(const std::string& line) {
+  std::vector<std::string> out;
+  size_t start = 0;
+  for (;;) {
+    const size_t comma = line.find(',', start);
+    std::string cell =
+        line.substr(start, comma == std::string::npos ? std::string::npos : comma - start);
+    const size_t b = cell.find_first_not_of(" \t\r");
+    const size_t e = cell.find_last_not_of(" \t\r");
+    out.push_back(b == std::string::npos ? std::string() : cell.substr(b, e - b + 1));
+    if (comma == std::string::npos) break;
+    start = comma + 1;
+  }
+  return out;
+}
+
+Result<CameraCalibration> load_euroc_camera_yaml(const std::filesystem::path& path) {
+  auto text = read_file(path);
+  if (!text) return tl::unexpected(text.error());
+  // OpenCV-style "%YAML:1.0" is not a directive yaml-cpp accepts.
+  std::string body = *text;
+  if (body.rfind("%YAML", 0) == 0) {
+    const size_t nl = body.find('\n');
+    body = nl == std::string::npos ? std::string() : body.substr(nl + 1);
+  }
+  CameraCalibration cal;
+  try {
+    const YAML::Node y = YAML::Load(body);
+    const auto res = yaml_doubles(y["resolution"]);
+    if (res.size() != 2)
+      return fail(ErrorCode::kParse, "{}: resolution must be [w, h]", path.string());
+    cal.width = static_cast<int>(res[0]);
+    cal.height = static_cast<int>(res[1]);
+    const auto k = yaml_doubles(y["intrinsics"]);
+    if (k.size() != 4) {
+      return fail(ErrorCode::kParse, "{}: intrinsics must be [fu, fv, cu, cv]", path.string());
+    }
+    cal.fx = k[0];
+    cal.fy = k[1];
+    cal.cx = k[2];
+    cal.cy = k[3];
+    const std::string model =
+        y["distortion_model"] ? y["distortion_model"].as<std::string>() : "radial-tangential";
+    if (model == "radial-tangential" || model == "radtan" || model == "plumb_bob") {
+      cal.model = DistortionModel::kRadtan;
+    } else if (model == "equidistant" || model == "fisheye") {
+      cal.model = DistortionModel::kEquidistant;
+    } else if (model == "none") {
+      cal.model = DistortionModel::kNone;
+    } else {
+      return fail(ErrorCode::kParse, "{}: distortion_model '{}' not supported", path.string(),
+                  model);
+    }
+    const auto d = yaml_doubles(y["distortion_coefficients"]);
+    if (!d.empty() && d.size() != 4) {
+      return fail(ErrorCode::kParse, "{}: distortion_coefficients must have 4 values, got {}",
+                  path.string(), d.size());
+    }
+    for (size_t i = 0; i < d.size(); ++i) cal.distortion[i] = d[i];
+    if (y["T_BS"]) {
+      const auto t = yaml_doubles(y["T_BS"]["data"]);
+      if (t.size() != 16)
+        return fail(ErrorCode::kParse, "{}: T_BS.data must have 16 values", path.string());
+      Mat4 m;
+      for (int r = 0; r < 4; ++r) {
+        for (int c = 0; c < 4; ++c) m(r, c) = t[static_cast<size_t>(r * 4 + c)];
+      }
+      cal.T_body_cam.matrix() = m;
+    }
+    if (y["timeshift_cam_imu"]) cal.timeshift_cam_imu_s = y["timeshift_cam_imu"].as<double>();
+  } catch (const YAML::Exception& e) {
+    return fail(ErrorCode::kParse, "{}: {}", path.string(), e.what());
+  }
+  if (cal.width <= 0 || cal.height <= 0 || !(cal.fx > 0.0) || !(cal.fy > 0.0)) {
+    return fail(ErrorCode::kParse, "{}: resolution and focal lengths must be positive",
+                path.string());
+  }
+  cal.placeholder = false;
+  return cal;
+}
+
+std::string euroc_camera_yaml(const CameraCalibration& c, double rate_hz) {
+  std::string t;
+  for (int r = 0; r < 4; ++r) {
+    for (int col = 0; col < 4; ++col) {
+      t +=
+          fmt::format("{:.17g}{}", c.T_body_cam.matrix()(r, col), (r == 3 && col == 3) ? "" : ", ");
+    }
+  }
+  const char* model = c.model == DistortionModel::kEquidistant ? "equidistant"
+                      : c.model == DistortionModel::kNone      ? "none"
+                                                               : "radial-tangential";
+  return fmt::format(
+      "%YAML:1.0\n"
+      "sensor_type: camera\n"
+      "comment: recorded by vision-nav\n"
+      "T_BS:\n  cols: 4\n  rows: 4\n  data: [{}]\n"
+      "rate_hz: {:.17g}\n"
+      "resolution: [{}, {}]\n"
+      "camera_model: pinhole\n"
+      "intrinsics: [{:.17g}, {:.17g}, {:.17g}, {:.17g}]\n"
+      "distortion_model: {}\n"
+      "distortion_coefficients: [{:.17g}, {:.17g}, {:.17g}, {:.17g}]\n"
+      "timeshift_cam_imu: {:.17g}\n",
+      t, rate_hz, c.width, c.height, c.fx, c.fy, c.cx, c.cy, model, c.distortion[0],
+      c.distortion[1], c.distortion[2], c.distortion[3], c.timeshift_cam_imu_s);
+}
+
+Result<std::vector<GroundTruthSample>> load_groundtruth_csv(const std::filesystem::path& path) {
+  std::ifstream in(path);
+  if (!in) return fail(ErrorCode::kNotFound, "{}: cannot open", path.string());
+  std::vector<GroundTruthSample> out;
+  std::string line;
+  int line_no = 0;
+  while (std::getline(in, line)) {
+    ++line_no;
+    if (line.empty() || line[0] == '#' || line.find_first_not_of(" \t\r") == std::string::npos) {
+      continue;
+    }
+    const auto cells = split_csv_line(line);
+    if (cells.size() < 8) {
+      return fail(ErrorCode::kParse, "{}:{}: need t, p xyz, q wxyz; got {} columns", path.string(),
+                  line_no, cells.size());
+    }
+    GroundTruthSample g;
+    double v[10]{};
+    const size_t n = std::min<size_t>(cells.size() - 1, 10);
+    if (!parse_i64(cells[0], g.t_ns)) {
+      return fail(ErrorCode::kParse, "{}:{}: bad timestamp '{}'", path.string(), line_no, cells[0]);
+    }
+    for (size_t i = 0; i < n; ++i) {
+      if (!parse_f64(cells[i + 1], v[i])) {
+        return fail(ErrorCode::kParse, "{}:{}: bad number '{}'", path.string(), line_no,
+                    cells[i + 1]);
+      }
+    }
+    Quat q(v[3], v[4], v[5], v[6]);
+    if (q.norm() < 1e-6)
+      return fail(ErrorCode::kParse, "{}:{}: zero quaternion", path.string(), line_no);
+    q.normalize();
+    g.T_world_body = Iso3::Identity();
+    g.T_world_body.linear() = q.toRotationMatrix();
+    g.T_world_body.translation() = Vec3(v[0], v[1], v[2]);
+    if (n >= 10) g.v_world_m_s = Vec3(v[7], v[8], v[9]);
+    if (!out.empty() && g.t_ns <= out.back().t_ns) {
+      return fail(ErrorCode::kParse, "{}:{}: timestamp {} does not increase", path.string(),
+                  line_no, g.t_ns);
+    }
+    out.push_back(g);
+  }
+  return out;
+}
+
+}  // namespace vn::capture
