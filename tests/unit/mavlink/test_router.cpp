@@ -1,0 +1,316 @@
+#include <gtest/gtest.h>
+
+#include <set>
+#include <variant>
+
+#include "mavlink/clock_align.hpp"
+#include "mavlink/router.hpp"
+
+namespace vn::mavlink {
+namespace {
+
+constexpr int64_t kMs = kNsPerMs;
+
+// A simulated FC clock: fc = local + offset; symmetric one-way delay.
+struct RoundTrip {
+  int64_t offset_ns;
+  int64_t one_way_ns;
+  SyncSample run(ClockAlign& ca, int64_t t_ns, int64_t extra_return_ns = 0) const {
+    const Timesync req = ca.make_request(t_ns);
+    Timesync reply;
+    reply.tc1_ns = t_ns + one_way_ns + offset_ns;
+    reply.ts1_ns = req.ts1_ns;
+    return ca.on_reply(reply, t_ns + 2 * one_way_ns + extra_return_ns);
+  }
+};
+
+TEST(ClockAlign, HalfRoundTripOffsetConvergesExactly) {
+  ClockAlign ca;
+  const RoundTrip link{5 * kNsPerSec, 2 * kMs};
+  for (int i = 0; i < 4; ++i) {
+    EXPECT_EQ(link.run(ca, 100 * kNsPerSec + i * kNsPerSec), SyncSample::kAccepted);
+    EXPECT_FALSE(ca.valid());
+  }
+  EXPECT_EQ(link.run(ca, 104 * kNsPerSec), SyncSample::kAccepted);
+  ASSERT_TRUE(ca.valid());
+  EXPECT_EQ(ca.offset_ns(), 5 * kNsPerSec);
+  EXPECT_EQ(ca.rtt_ns(), 4 * kMs);
+  EXPECT_EQ(*ca.fc_to_local_ns(200 * kNsPerSec), 195 * kNsPerSec);
+  EXPECT_TRUE(ca.time_map().valid);
+  EXPECT_EQ(ca.time_map().fc_us(1 * kNsPerSec), static_cast<uint64_t>(6'000'000));
+}
+
+TEST(ClockAlign, RejectsLargeRoundTripOutliers) {
+  ClockAlign ca;
+  const RoundTrip link{-3 * kNsPerSec, 2 * kMs};
+  for (int i = 0; i < 6; ++i) link.run(ca, (10 + i) * kNsPerSec);
+  ASSERT_TRUE(ca.valid());
+  // The reply was delayed on the way back: a naive half-RTT would be 8 ms off.
+  EXPECT_EQ(link.run(ca, 20 * kNsPerSec, 17 * kMs),
+            SyncSample::kRejectedRtt);  // 21 ms > max_rtt 20 ms
+  EXPECT_EQ(link.run(ca, 21 * kNsPerSec, 10 * kMs), SyncSample::kRejectedRtt);  // 14 ms > 3 × 4 ms
+  EXPECT_EQ(ca.offset_ns(), -3 * kNsPerSec);
+  EXPECT_EQ(ca.stats().rejected_rtt, 2u);
+  // Small jitter is accepted and barely moves the estimate.
+  EXPECT_EQ(link.run(ca, 22 * kNsPerSec, 1 * kMs), SyncSample::kAccepted);
+  EXPECT_NEAR(static_cast<double>(ca.offset_ns() + 3 * kNsPerSec), -0.05 * kMs, 1.0);
+}
+
+TEST(ClockAlign, SingleFarSampleIsIgnoredButAConfirmedJumpResets) {
+  ClockAlign ca;
+  RoundTrip link{7 * kNsPerSec, 1 * kMs};
+  for (int i = 0; i < 6; ++i) link.run(ca, (10 + i) * kNsPerSec);
+  ASSERT_EQ(ca.offset_ns(), 7 * kNsPerSec);
+  // One bogus reply 200 ms off, then normal again: no reset.
+  RoundTrip bogus{7 * kNsPerSec + 200 * kMs, 1 * kMs};
+  EXPECT_EQ(bogus.run(ca, 20 * kNsPerSec), SyncSample::kJumpPending);
+  EXPECT_EQ(link.run(ca, 21 * kNsPerSec), SyncSample::kAccepted);
+  EXPECT_EQ(ca.offset_ns(), 7 * kNsPerSec);
+  // The FC rebooted: its clock is now 100 s behind. Three agreeing samples confirm it.
+  RoundTrip rebooted{7 * kNsPerSec - 100 * kNsPerSec, 1 * kMs};
+  EXPECT_EQ(rebooted.run(ca, 30 * kNsPerSec), SyncSample::kJumpPending);
+  EXPECT_EQ(rebooted.run(ca, 31 * kNsPerSec), SyncSample::kJumpPending);
+  EXPECT_EQ(ca.offset_ns(), 7 * kNsPerSec);  // not yet
+  EXPECT_EQ(rebooted.run(ca, 32 * kNsPerSec), SyncSample::kJumpReset);
+  EXPECT_EQ(ca.offset_ns(), -93 * kNsPerSec);
+  EXPECT_TRUE(ca.valid());
+  EXPECT_EQ(ca.stats().jumps, 1u);
+}
+
+TEST(ClockAlign, IgnoresRepliesToRequestsWeNeverMadeAndAnswersRequests) {
+  ClockAlign ca;
+  Timesync stray;
+  stray.tc1_ns = 123;
+  stray.ts1_ns = 5;
+  EXPECT_EQ(ca.on_reply(stray, 10 * kNsPerSec), SyncSample::kNotOurs);
+  (void)ca.make_request(10 * kNsPerSec);
+  stray.ts1_ns = 11 * kNsPerSec;  // later than any request of ours
+  EXPECT_EQ(ca.on_reply(stray, 12 * kNsPerSec), SyncSample::kNotOurs);
+  Timesync req;
+  req.tc1_ns = 0;
+  req.ts1_ns = 777;
+  auto ans = ClockAlign::answer(req, 42 * kNsPerSec);
+  ASSERT_TRUE(ans);
+  EXPECT_EQ(ans->tc1_ns, 42 * kNsPerSec);
+  EXPECT_EQ(ans->ts1_ns, 777);
+  EXPECT_FALSE(ClockAlign::answer(stray, 1));
+}
+
+TEST(ComponentState, FollowsEstimatorHealth) {
+  const int64_t two_s = 2 * kNsPerSec;
+  EXPECT_EQ(component_state(std::nullopt, -1, -1, 0, two_s, false), MAV_STATE_STANDBY);
+  EXPECT_EQ(component_state(EstimatorState::kConverging, -1, 0, 0, two_s, false),
+            MAV_STATE_STANDBY);
+  EXPECT_EQ(component_state(EstimatorState::kConverged, -1, 0, 1, two_s, false), MAV_STATE_ACTIVE);
+  EXPECT_EQ(component_state(EstimatorState::kDegraded, 0, 0, two_s - 1, two_s, false),
+            MAV_STATE_ACTIVE);
+  EXPECT_EQ(component_state(EstimatorState::kDegraded, 0, two_s, two_s, two_s, false),
+            MAV_STATE_CRITICAL);
+  EXPECT_EQ(component_state(EstimatorState::kFailed, 0, two_s, two_s, two_s, false),
+            MAV_STATE_CRITICAL);
+  // Converged but silent for 2 s.
+  EXPECT_EQ(component_state(EstimatorState::kConverged, -1, 0, two_s, two_s, false),
+            MAV_STATE_CRITICAL);
+  EXPECT_EQ(component_state(EstimatorState::kConverged, -1, 0, 1, two_s, true),
+            MAV_STATE_FLIGHT_TERMINATION);
+}
+
+// Captures everything the router sends, decoded.
+struct Capture {
+  Parser parser;
+  std::vector<std::pair<Frame, Message>> got;
+  std::vector<std::vector<uint8_t>> raw;
+  Router::Sink sink() {
+    return [this](std::span<const uint8_t> b) {
+      raw.emplace_back(b.begin(), b.end());
+      parser.feed(b, [&](const Frame& f) {
+        auto m = decode(f);
+        if (m) got.emplace_back(f, *m);
+      });
+      return true;
+    };
+  }
+  template <class M>
+  std::vector<std::pair<Frame, M>> all() const {
+    std::vector<std::pair<Frame, M>> out;
+    for (const auto& [f, m] : got) {
+      if (const M* p = std::get_if<M>(&m)) out.emplace_back(f, *p);
+    }
+    return out;
+  }
+};
+
+EstimatorOutput flow_at(int64_t t_ns, EstimatorState s) {
+  EstimatorOutput out;
+  out.t_ns = t_ns;
+  out.output_mode = OutputMode::kOpticalFlow;
+  out.state = s;
+  FlowOutput f;
+  f.integration_time_us = 50'000;
+  f.flow_quality = 200;
+  f.flow_rate_x = 0.1;
+  f.flow_scale_source = ScaleSourceKind::kBaro;
+  out.flow = f;
+  return out;
+}
+
+TEST(Router, HeartbeatsAt1HzWithStatusFromHealthAndTermination) {
+  Capture cap;
+  Router router({}, cap.sink());
+  int64_t t = 1 * kNsPerSec;
+  router.tick(t);              // standby: no output yet
+  router.tick(t + 500 * kMs);  // not due
+  router.publish(flow_at(t + 900 * kMs, EstimatorState::kConverged), nullptr, t + 900 * kMs);
+  router.tick(t + 1000 * kMs);    // active
+  for (int i = 0; i < 30; ++i) {  // degraded for 3 s, outputs every 100 ms
+    const int64_t ti = t + 1100 * kMs + i * 100 * kMs;
+    router.publish(flow_at(ti, EstimatorState::kDegraded), nullptr, ti);
+    router.tick(ti);
+  }
+  router.shutdown(t + 4200 * kMs);
+  const auto hbs = cap.all<Heartbeat>();
+  ASSERT_EQ(hbs.size(), 6u);  // t, t+1, t+2.1, t+3.1, t+4.0 (tick at 4.0 s), shutdown
+  for (const auto& [f, hb] : hbs) {
+    EXPECT_EQ(f.compid, 198);
+    EXPECT_EQ(f.sysid, 1);
+    EXPECT_EQ(hb.type, MAV_TYPE_ONBOARD_CONTROLLER);
+    EXPECT_EQ(hb.autopilot, MAV_AUTOPILOT_INVALID);
+  }
+  EXPECT_EQ(hbs[0].second.system_status, MAV_STATE_STANDBY);
+  EXPECT_EQ(hbs[1].second.system_status, MAV_STATE_ACTIVE);
+  EXPECT_EQ(hbs[2].second.system_status, MAV_STATE_ACTIVE);    // degraded for 1 s
+  EXPECT_EQ(hbs[3].second.system_status, MAV_STATE_ACTIVE);    // degraded for 2.0 s - 0.1
+  EXPECT_EQ(hbs[4].second.system_status, MAV_STATE_CRITICAL);  // degraded ≥ 2 s
+  EXPECT_EQ(hbs[5].second.system_status, MAV_STATE_FLIGHT_TERMINATION);
+  // Sequence numbers per component increase by one per frame.
+  std::vector<uint8_t> seqs;
+  for (const auto& [f, m] : cap.got) seqs.push_back(f.seq);
+  for (size_t i = 1; i < seqs.size(); ++i)
+    EXPECT_EQ(seqs[i], static_cast<uint8_t>(seqs[i - 1] + 1));
+}
+
+TEST(Router, VioGoesOutOnItsOwnComponentAndFlowOnTheFlowComponent) {
+  Capture cap;
+  RouterOptions o;
+  o.flow_component_id = 158;  // configurable (the registry's PERIPHERAL)
+  Router router(o, cap.sink());
+  const int64_t t = 5 * kNsPerSec;
+  EstimatorOutput vio;
+  vio.t_ns = t;
+  vio.output_mode = OutputMode::kVio;
+  vio.state = EstimatorState::kConverged;
+  vio.vio = VioOutput{};
+  EXPECT_EQ(router.publish(vio, nullptr, t), Refusal::kNone);
+  EXPECT_EQ(router.publish(flow_at(t, EstimatorState::kConverged), nullptr, t), Refusal::kNone);
+  router.tick(t);
+  const auto odo = cap.all<Odometry>();
+  ASSERT_EQ(odo.size(), 1u);
+  EXPECT_EQ(odo[0].first.compid, 197);
+  const auto of = cap.all<OpticalFlow>();
+  ASSERT_EQ(of.size(), 1u);
+  EXPECT_EQ(of[0].first.compid, 158);
+  std::set<uint8_t> hb_comps;
+  for (const auto& [f, hb] : cap.all<Heartbeat>()) hb_comps.insert(f.compid);
+  EXPECT_EQ(hb_comps, (std::set<uint8_t>{158, 197}));
+}
+
+TEST(Router, TimesyncMapsOutgoingStampsToFcTimeAndInboundToLocal) {
+  Capture cap;
+  Router router({}, cap.sink());
+  const int64_t fc_offset = 42 * kNsPerSec;
+  std::vector<std::pair<RawImu, RxMeta>> imu;
+  router.subscribe<RawImu>([&](const RawImu& m, const RxMeta& meta) { imu.emplace_back(m, meta); });
+  uint8_t fc_seq = 0;
+  auto fc_send = [&](const Message& m, int64_t now, uint8_t sysid = 1) {
+    router.on_bytes(encode(m, FrameHeader{fc_seq++, sysid, 1}), now);
+  };
+  // Before sync, an IMU sample has no mapped time.
+  RawImu raw;
+  raw.time_usec = 50'000'000;
+  raw.xacc = 1000;
+  fc_send(raw, 1 * kNsPerSec);
+  ASSERT_EQ(imu.size(), 1u);
+  EXPECT_FALSE(imu[0].second.t_sample_ns.has_value());
+
+  for (int i = 0; i < 6; ++i) {
+    const int64_t t = (10 + i) * kNsPerSec;
+    router.tick(t);
+    const auto reqs = cap.all<Timesync>();
+    ASSERT_EQ(reqs.size(), static_cast<size_t>(i + 1));
+    const Timesync& req = reqs.back().second;
+    EXPECT_EQ(req.tc1_ns, 0);
+    EXPECT_EQ(req.ts1_ns, t);
+    Timesync reply;
+    reply.tc1_ns = t + 1 * kMs + fc_offset;
+    reply.ts1_ns = req.ts1_ns;
+    fc_send(reply, t + 2 * kMs);
+  }
+  ASSERT_TRUE(router.time_map().valid);
+  EXPECT_EQ(router.time_map().offset_ns, fc_offset);
+
+  const int64_t t = 20 * kNsPerSec;
+  router.publish(flow_at(t, EstimatorState::kConverged), nullptr, t);
+  const auto of = cap.all<OpticalFlow>();
+  ASSERT_EQ(of.size(), 1u);
+  EXPECT_EQ(of[0].second.time_usec, static_cast<uint64_t>((t + fc_offset) / kNsPerUs));
+
+  raw.time_usec = static_cast<uint64_t>((19 * kNsPerSec + fc_offset) / kNsPerUs);
+  fc_send(raw, t);
+  ASSERT_EQ(imu.size(), 2u);
+  ASSERT_TRUE(imu[1].second.t_sample_ns.has_value());
+  EXPECT_EQ(*imu[1].second.t_sample_ns, 19 * kNsPerSec);  // FC time mapped back to local
+  EXPECT_EQ(imu[1].second.t_rx_ns, t);
+  EXPECT_EQ(imu[1].first.xacc, 1000);
+
+  // The FC's own TIMESYNC request is answered with our clock.
+  Timesync fc_req;
+  fc_req.tc1_ns = 0;
+  fc_req.ts1_ns = 999;
+  fc_send(fc_req, 21 * kNsPerSec);
+  const auto ts = cap.all<Timesync>();
+  EXPECT_EQ(ts.back().second.tc1_ns, 21 * kNsPerSec);
+  EXPECT_EQ(ts.back().second.ts1_ns, 999);
+  EXPECT_EQ(router.stats().timesync_answers, 1u);
+}
+
+TEST(Router, InboundOnlyFromTheFcSystem) {
+  Capture cap;
+  RouterOptions o;
+  o.fc_system_id = 3;
+  Router router(o, cap.sink());
+  int attitudes = 0, heartbeats = 0;
+  router.subscribe<Attitude>([&](const Attitude& a, const RxMeta& m) {
+    ++attitudes;
+    EXPECT_FLOAT_EQ(a.roll_rad, 0.25f);
+    EXPECT_EQ(m.sysid, 3);
+  });
+  router.subscribe<Heartbeat>([&](const Heartbeat&, const RxMeta&) { ++heartbeats; });
+  Attitude att;
+  att.roll_rad = 0.25f;
+  att.time_boot_ms = 1000;
+  router.on_bytes(encode(att, FrameHeader{0, 3, 1}), 1);
+  router.on_bytes(encode(att, FrameHeader{0, 255, 190}), 2);  // a GCS on the same link
+  router.on_bytes(encode(Heartbeat{}, FrameHeader{1, 3, 1}), 3);
+  EXPECT_EQ(attitudes, 1);
+  EXPECT_EQ(heartbeats, 1);
+  EXPECT_EQ(router.stats().inbound_foreign, 1u);
+  EXPECT_EQ(router.stats().inbound_delivered, 2u);
+}
+
+TEST(Router, InavSendsMspFramesAndNoMavlink) {
+  Capture cap;
+  RouterOptions o;
+  o.encoder.firmware = Firmware::kInav;
+  Router router(o, cap.sink());
+  const int64_t t = 3 * kNsPerSec;
+  router.tick(t);
+  EXPECT_EQ(router.publish(flow_at(t, EstimatorState::kConverged), nullptr, t), Refusal::kNone);
+  router.tick(t + kNsPerSec);
+  ASSERT_EQ(cap.raw.size(), 1u);
+  EXPECT_EQ(cap.raw[0][0], '$');
+  EXPECT_EQ(cap.raw[0][1], 'X');
+  EXPECT_TRUE(cap.got.empty());
+}
+
+}  // namespace
+}  // namespace vn::mavlink
