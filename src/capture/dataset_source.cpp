@@ -284,7 +284,8 @@ Result<std::optional<DatasetEvent>> DatasetSource::next_event() {
     ++i_cam_;
     cv::Mat img;
     try {
-      img = cv::imread(row.file, cv::IMREAD_GRAYSCALE);
+      std::error_code ec;
+      if (fs::is_regular_file(row.file, ec)) img = cv::imread(row.file, cv::IMREAD_GRAYSCALE);
     } catch (const cv::Exception&) {
       img.release();
     }
