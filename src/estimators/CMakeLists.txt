@@ -2,4 +2,5 @@ vn_module(estimators
   SOURCES
     registry.cpp
     null_estimator.cpp
-  DEPS vn_core)
+    optical_flow.cpp
+  DEPS vn_core vn_flow vn_imu)

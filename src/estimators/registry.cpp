@@ -3,6 +3,7 @@
 #include <algorithm>
 
 #include "estimators/null_estimator.hpp"
+#include "estimators/optical_flow.hpp"
 
 namespace vn::estimators {
 
@@ -66,8 +67,8 @@ EstimatorRegistry make_builtin_registry() {
   (void)r.add<NullEstimator>();
   // Modes whose estimator has not landed yet are listed with the reason, so selecting one gives
   // a clear error instead of "unknown estimator" (and health can leave them out).
-  (void)r.add_unavailable("optical_flow", "the optical-flow estimator is not built yet");
-  (void)r.add_unavailable("optical_flow_no_range", "the rangefinder-free optical-flow estimator is not built yet");
+  (void)r.add<OpticalFlowEstimator>();
+  (void)r.add<OpticalFlowNoRangeEstimator>();
   (void)r.add_unavailable("vio", "the built-in VIO engine is not built yet");
   (void)r.add_unavailable("vio_openvins", "the OpenVINS engine wrapper is not built yet");
   (void)r.add_unavailable("vio_vins_fusion", "the VINS-Fusion engine wrapper is not built yet");
