@@ -34,6 +34,8 @@ std::string_view to_string(TimestampSource source) {
       return "recorded";
     case TimestampSource::kSynthetic:
       return "synthetic";
+    case TimestampSource::kSimulated:
+      return "simulated";
   }
   return "unknown";
 }

@@ -26,6 +26,7 @@ enum class TimestampSource {
   kDequeueTime,          ///< driver gave no monotonic stamp: our clock at dequeue (late by latency)
   kRecorded,             ///< copied from a recorded dataset
   kSynthetic,            ///< made up from a frame rate (video files): do not fuse with an IMU
+  kSimulated,            ///< the simulator's exact stamps (truth by construction)
 };
 
 /// Lower-case name ("start_of_exposure", "end_of_frame", "synthetic", ...).
