@@ -1,0 +1,106 @@
+#pragma once
+// Rangefinders (DESIGN §8): a common base that owns the polling thread, the latest reading, the
+// staleness rule and health, so each driver only says how to initialise and measure once.
+
+#include <atomic>
+#include <condition_variable>
+#include <cstdint>
+#include <mutex>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <thread>
+
+#include "core/records.hpp"
+#include "core/result.hpp"
+#include "core/time.hpp"
+
+namespace vn::rangefinder {
+
+/// Timing and health policy shared by every rangefinder.
+struct RangeSensorOptions {
+  int64_t poll_period_ns{10'000'000};   ///< pause between measurements on the driver thread
+  int64_t stale_after_ns{250'000'000};  ///< a reading older than this is reported invalid
+  int unhealthy_after_errors{3};        ///< consecutive failures before health goes false
+  int reinit_after_errors{5};           ///< consecutive failures before the chip is set up again
+};
+
+/// What the frame loop sees: never blocks, never a stale value presented as valid.
+struct RangeStatus {
+  std::optional<RangeReading> reading;  ///< newest reading (valid forced false when stale)
+  bool fresh{false};                    ///< newest reading exists and is younger than stale_after
+  bool healthy{false};                  ///< driver initialised and not failing repeatedly
+  int64_t age_ns{-1};                   ///< now − newest t_sample_ns, -1 when none
+  uint64_t reading_count{0};            ///< readings produced since start
+  uint64_t error_count{0};              ///< failed measurements since start
+  uint64_t reinit_count{0};             ///< times the device was set up again after failures
+  std::string last_error;               ///< message of the newest failure, empty if none
+};
+
+/// A rangefinder. Drivers implement init() and measure(); the base runs them on its own thread
+/// (start/stop) or one step at a time (step) for deterministic tests.
+class RangeSensor {
+ public:
+  RangeSensor(const Clock& clock, RangeSensorOptions options);
+  virtual ~RangeSensor();
+  RangeSensor(const RangeSensor&) = delete;
+  RangeSensor& operator=(const RangeSensor&) = delete;
+
+  /// Short driver name ("tfluna", "lidarlite", "vl53l1x", "relay", "sim").
+  [[nodiscard]] virtual std::string_view driver() const = 0;
+  /// Positive identification of the device (chip id, valid frames); no configuration writes.
+  virtual Status probe() = 0;
+
+  /// Starts the driver thread (init, then measure every poll period). Idempotent.
+  void start();
+  /// Stops and joins the driver thread. Idempotent; also done by the destructor of subclasses.
+  void stop();
+  /// Runs one init-if-needed + measure cycle on the caller's thread and records the outcome.
+  /// Returns the measurement's error, if any. Do not mix with start().
+  Status step();
+  /// The newest reading and health as of `now_ns`. Never blocks on I/O.
+  [[nodiscard]] RangeStatus latest(int64_t now_ns) const;
+  /// latest() at the injected clock's now.
+  [[nodiscard]] RangeStatus latest() const { return latest(clock_.now_ns()); }
+
+ protected:
+  /// Sets the device up (called before the first measure and after repeated failures).
+  virtual Status init() = 0;
+  /// One measurement: a reading, nullopt when nothing new is ready yet, or an error.
+  virtual Result<std::optional<RangeReading>> measure() = 0;
+  /// Builds a reading with this sensor's limits; valid only when inside [min, max].
+  [[nodiscard]] RangeReading make_reading(int64_t t_ns, double range_m, bool signal_ok,
+                                          int quality) const;
+  /// Records a reading produced outside measure() (push-driven sensors such as the relay).
+  void publish(const RangeReading& reading);
+  /// Sets the usable limits [m] (drivers call this in their constructor).
+  void set_limits(double min_m, double max_m) {
+    min_m_ = min_m;
+    max_m_ = max_m;
+  }
+
+  const Clock& clock_;  ///< time source for stamps and staleness
+
+ private:
+  void run();
+  void record(const Result<std::optional<RangeReading>>& r);
+
+  RangeSensorOptions options_;
+  double min_m_{0.0};
+  double max_m_{0.0};
+  mutable std::mutex mutex_;
+  std::optional<RangeReading> latest_;
+  bool initialised_{false};
+  int consecutive_errors_{0};
+  uint64_t readings_{0};
+  uint64_t errors_{0};
+  uint64_t reinits_{0};
+  std::string last_error_;
+
+  std::mutex run_mutex_;
+  std::condition_variable run_cv_;
+  bool running_{false};
+  std::thread thread_;
+};
+
+}  // namespace vn::rangefinder
