@@ -1,0 +1,131 @@
+#include "sim/renderer.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <opencv2/core.hpp>
+#include <opencv2/core/utility.hpp>
+#include <utility>
+
+namespace vn::sim {
+namespace {
+// Mip levels of the fine layer over which its weight fades out (see GroundTexture).
+constexpr float kDetailFadeStart = 2.0f;
+constexpr float kDetailFadeEnd = 3.5f;
+}  // namespace
+
+Renderer::Renderer(const CameraModel& camera, std::shared_ptr<const GroundTexture> texture,
+                   int sky_gray)
+    : k_(camera.intrinsics()),
+      texture_(std::move(texture)),
+      sky_gray_(static_cast<float>(sky_gray)) {
+  const int w = k_.width;
+  const int h = k_.height;
+  const auto n = static_cast<size_t>(w) * static_cast<size_t>(h);
+  rays_.resize(3 * n);
+  angular_.resize(n);
+  auto ray = [&](double u, double v) -> Vec3 {
+    // validate() guarantees the corners undistort; inner pixels are closer to the centre.
+    const auto r = camera.unproject(Vec2(u, v));
+    return r ? r->normalized() : Vec3(0, 0, 1);
+  };
+  for (int v = 0; v < h; ++v) {
+    for (int u = 0; u < w; ++u) {
+      const Vec3 d = ray(u, v);
+      const Vec3 du = ray(u + 0.5, v) - ray(u - 0.5, v);
+      const Vec3 dv = ray(u, v + 0.5) - ray(u, v - 0.5);
+      const auto i = static_cast<size_t>(v) * static_cast<size_t>(w) + static_cast<size_t>(u);
+      rays_[3 * i + 0] = static_cast<float>(d.x());
+      rays_[3 * i + 1] = static_cast<float>(d.y());
+      rays_[3 * i + 2] = static_cast<float>(d.z());
+      angular_[i] = static_cast<float>(std::sqrt(du.cross(dv).norm()));
+    }
+  }
+}
+
+void Renderer::render(const Iso3& T_world_cam, cv::Mat& out) const {
+  out.create(k_.height, k_.width, CV_32F);
+  out.setTo(cv::Scalar(0.0));
+  render_add(T_world_cam, 1.0f, out);
+}
+
+void Renderer::render_add(const Iso3& T_world_cam, float weight, cv::Mat& acc) const {
+  CV_Assert(acc.type() == CV_32F && acc.rows == k_.height && acc.cols == k_.width);
+  const Mat3 r = T_world_cam.linear();
+  const Vec3 c = T_world_cam.translation();
+  const float sky = weight * sky_gray_;
+  if (!(c.z() > 1e-6)) {  // at or below the ground: nothing sensible to see
+    acc += cv::Scalar(static_cast<double>(sky));
+    return;
+  }
+  const MipTexture& coarse = texture_->coarse;
+  const MipTexture& detail = texture_->detail;
+  const float wd = texture_->detail_weight;
+  const bool use_detail = wd > 0.0f && detail.level_count() > 0;
+
+  // Texel coordinates of the camera centre, wrapped to the tile in double so that the float
+  // per-pixel offsets stay small and precise.
+  auto wrapped = [](double coord, int size) {
+    return static_cast<float>(coord - std::floor(coord / size) * size);
+  };
+  const float cs = wrapped(c.x() / coarse.m_per_texel_x(), coarse.width());
+  const float ct = wrapped(c.y() / coarse.m_per_texel_y(), coarse.height());
+  const auto cinv_x = static_cast<float>(1.0 / coarse.m_per_texel_x());
+  const auto cinv_y = static_cast<float>(1.0 / coarse.m_per_texel_y());
+  const float clod_off = fast_log2(
+      static_cast<float>(1.0 / std::sqrt(coarse.m_per_texel_x() * coarse.m_per_texel_y())));
+  float ds = 0.0f, dt = 0.0f, dinv_x = 0.0f, dinv_y = 0.0f, dlod_off = 0.0f;
+  if (use_detail) {
+    ds = wrapped(c.x() / detail.m_per_texel_x(), detail.width());
+    dt = wrapped(c.y() / detail.m_per_texel_y(), detail.height());
+    dinv_x = static_cast<float>(1.0 / detail.m_per_texel_x());
+    dinv_y = static_cast<float>(1.0 / detail.m_per_texel_y());
+    dlod_off = fast_log2(
+        static_cast<float>(1.0 / std::sqrt(detail.m_per_texel_x() * detail.m_per_texel_y())));
+  }
+  const auto r00 = static_cast<float>(r(0, 0)), r01 = static_cast<float>(r(0, 1)),
+             r02 = static_cast<float>(r(0, 2));
+  const auto r10 = static_cast<float>(r(1, 0)), r11 = static_cast<float>(r(1, 1)),
+             r12 = static_cast<float>(r(1, 2));
+  const auto r20 = static_cast<float>(r(2, 0)), r21 = static_cast<float>(r(2, 1)),
+             r22 = static_cast<float>(r(2, 2));
+  const auto cz = static_cast<float>(c.z());
+  const int w = k_.width;
+
+  cv::parallel_for_(cv::Range(0, k_.height), [&](const cv::Range& rows) {
+    for (int v = rows.start; v < rows.end; ++v) {
+      auto* dst = acc.ptr<float>(v);
+      const size_t base = static_cast<size_t>(v) * static_cast<size_t>(w);
+      const float* ray = rays_.data() + 3 * base;
+      const float* ang = angular_.data() + base;
+      for (int u = 0; u < w; ++u, ray += 3) {
+        const float dx = r00 * ray[0] + r01 * ray[1] + r02 * ray[2];
+        const float dy = r10 * ray[0] + r11 * ray[1] + r12 * ray[2];
+        const float dz = r20 * ray[0] + r21 * ray[1] + r22 * ray[2];
+        if (!(dz < -1e-4f)) {
+          dst[u] += sky;
+          continue;
+        }
+        const float inv_cos = -1.0f / dz;
+        const float lambda = cz * inv_cos;  // range along the unit ray
+        const float gx = lambda * dx;
+        const float gy = lambda * dy;
+        // Footprint: geometric mean of the two axes, range·angle and range·angle/cos.
+        const float footprint_m = lambda * ang[u] * std::sqrt(inv_cos);
+        const float log_fp = fast_log2(footprint_m);
+        float value = coarse.sample(cs + gx * cinv_x, ct + gy * cinv_y, log_fp + clod_off);
+        if (use_detail) {
+          const float dlod = log_fp + dlod_off;
+          const float fade =
+              std::clamp((kDetailFadeEnd - dlod) / (kDetailFadeEnd - kDetailFadeStart), 0.0f, 1.0f);
+          if (fade > 0.0f) {
+            const float w_eff = wd * fade;
+            value += w_eff * (detail.sample(ds + gx * dinv_x, dt + gy * dinv_y, dlod) - value);
+          }
+        }
+        dst[u] += weight * value;
+      }
+    }
+  });
+}
+
+}  // namespace vn::sim

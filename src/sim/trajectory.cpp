@@ -1,0 +1,394 @@
+#include "sim/trajectory.hpp"
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <functional>
+#include <limits>
+#include <numbers>
+#include <sstream>
+#include <utility>
+
+namespace vn::sim {
+
+Vec3 Trajectory::omega_body(double t) const {
+  constexpr double kH = 1e-4;
+  // Stay inside a finite span (one-sided at its ends) so the ends do not see the held pose.
+  double lo = t - kH;
+  double hi = t + kH;
+  const double span = span_s();
+  if (std::isfinite(span) && span > 4 * kH) {
+    if (lo < 0.0 && t >= 0.0) {
+      lo = t;
+      hi = t + 2 * kH;
+    } else if (hi > span && t <= span) {
+      lo = t - 2 * kH;
+      hi = t;
+    }
+  }
+  const Mat3 r0 = rotation(lo);
+  const Mat3 r1 = rotation(hi);
+  return log_so3(r0.transpose() * r1) / (hi - lo);
+}
+
+Vec3 Trajectory::specific_force_body(double t) const {
+  return rotation(t).transpose() * (pva(t).a - kGravityWorld);
+}
+
+Iso3 Trajectory::pose(double t) const {
+  Iso3 T = Iso3::Identity();
+  T.linear() = rotation(t);
+  T.translation() = pva(t).p;
+  return T;
+}
+
+Mat3 tilt_attitude(const Vec3& accel_world, double yaw_rad) {
+  const Vec3 z = (accel_world - kGravityWorld).normalized();
+  const Vec3 heading(std::cos(yaw_rad), std::sin(yaw_rad), 0.0);
+  const Vec3 y = z.cross(heading).normalized();
+  const Vec3 x = y.cross(z);
+  Mat3 r;
+  r.col(0) = x;
+  r.col(1) = y;
+  r.col(2) = z;
+  return r;
+}
+
+namespace {
+
+using PvaFn = std::function<Pva(double)>;
+using YawFn = std::function<double(double)>;
+
+// p, v, a of a·sin(w t + phase).
+struct Sine {
+  double amp, w, phase;
+  [[nodiscard]] double p(double t) const { return amp * std::sin(w * t + phase); }
+  [[nodiscard]] double v(double t) const { return amp * w * std::cos(w * t + phase); }
+  [[nodiscard]] double a(double t) const { return -amp * w * w * std::sin(w * t + phase); }
+};
+
+// Sum of sines per axis plus a constant offset.
+struct SineCurve {
+  std::array<std::vector<Sine>, 3> axes;
+  Vec3 offset{Vec3::Zero()};
+  [[nodiscard]] Pva eval(double t) const {
+    Pva s;
+    s.p = offset;
+    for (int i = 0; i < 3; ++i) {
+      for (const Sine& term : axes[static_cast<size_t>(i)]) {
+        s.p[i] += term.p(t);
+        s.v[i] += term.v(t);
+        s.a[i] += term.a(t);
+      }
+    }
+    return s;
+  }
+  // Peak horizontal speed over `seconds` (sampled finely), to scale amplitudes to a speed.
+  [[nodiscard]] double peak_horizontal_speed(double seconds) const {
+    double peak = 0.0;
+    for (double t = 0.0; t < seconds; t += 0.002) {
+      peak = std::max(peak, eval(t).v.head<2>().norm());
+    }
+    return peak;
+  }
+  void scale_horizontal(double k) {
+    for (int i = 0; i < 2; ++i) {
+      for (Sine& term : axes[static_cast<size_t>(i)]) term.amp *= k;
+    }
+  }
+};
+
+class AnalyticTrajectory final : public Trajectory {
+ public:
+  AnalyticTrajectory(SineCurve curve, YawFn yaw) : curve_(std::move(curve)), yaw_(std::move(yaw)) {}
+  [[nodiscard]] Pva pva(double t) const override { return curve_.eval(t); }
+  [[nodiscard]] Mat3 rotation(double t) const override {
+    return tilt_attitude(curve_.eval(t).a, yaw_(t));
+  }
+  [[nodiscard]] double span_s() const override { return std::numeric_limits<double>::infinity(); }
+
+ private:
+  SineCurve curve_;
+  YawFn yaw_;
+};
+
+// Vertical bob that never takes the body lower than 0.85 h.
+Sine bob(double h, double w) {
+  return {0.1 * h, w, 0.0};
+}
+
+}  // namespace
+
+Result<std::shared_ptr<const Trajectory>> make_builtin_trajectory(const std::string& name,
+                                                                  const TrajectoryParams& params) {
+  const double h = params.height_m;
+  const double speed = params.speed_m_s;
+  SineCurve c;
+  c.offset = Vec3(0, 0, h);
+  YawFn yaw = [](double) { return 0.0; };
+  if (name == "hover") {
+    // Slow drift of ~0.05 m/s around the spot, small yaw wander.
+    c.axes[0] = {{0.15, 0.31, 0.0}, {0.04, 0.83, 0.4}};
+    c.axes[1] = {{0.12, 0.23, 1.0}, {0.03, 0.71, 2.0}};
+    c.axes[2] = {{0.03 * h, 0.41, 0.3}};
+    yaw = [](double t) { return 0.1 * std::sin(0.17 * t); };
+  } else if (name == "straight") {
+    // Back and forth along world x: a triangle wave's first three harmonics (near-constant
+    // speed on the runs, smooth turnarounds), peak speed = speed_m_s.
+    const double half_length = std::max(2.0, 3.0 * speed);
+    constexpr double kA = 8.0 / (std::numbers::pi * std::numbers::pi);
+    for (int k : {1, 3, 5}) {
+      const double sign = ((k - 1) / 2) % 2 == 0 ? 1.0 : -1.0;
+      c.axes[0].push_back({sign * kA * half_length / (k * k), static_cast<double>(k), 0.0});
+    }
+    // Unit angular frequency so far; rescale time to reach the peak speed.
+    SineCurve unit = c;
+    const double peak = unit.peak_horizontal_speed(2.0 * std::numbers::pi);
+    const double w = speed > 0.0 ? speed / peak : 0.0;
+    for (Sine& s : c.axes[0]) s.w *= w;
+    c.axes[2] = {bob(h, 0.37)};
+    c.axes[2][0].amp = 0.02 * h;
+  } else if (name == "figure8") {
+    const double a = std::max(1.5, 2.0 * speed);
+    const double w = speed / (a * std::sqrt(2.0));
+    c.axes[0] = {{a, w, 0.0}};
+    c.axes[1] = {{0.5 * a, 2.0 * w, 0.0}};
+    c.axes[2] = {{0.05 * h, w, 0.5}};
+    yaw = [w](double t) { return 0.5 * std::sin(w * t); };
+  } else if (name == "yaw_spin") {
+    c.axes[0] = {{0.1, 0.29, 0.0}};
+    c.axes[1] = {{0.1, 0.21, 1.3}};
+    c.axes[2] = {{0.02 * h, 0.33, 0.0}};
+    const double rate = params.yaw_rate_rad_s;
+    yaw = [rate](double t) { return rate * t; };
+  } else if (name == "aggressive") {
+    constexpr double kW = 0.9;
+    c.axes[0] = {{1.0, kW, 0.0}, {0.45, 2.3 * kW, 0.7}};
+    c.axes[1] = {{1.0, 1.3 * kW, 1.1}, {0.35, 2.9 * kW, 0.0}};
+    c.axes[2] = {bob(h, 1.7 * kW)};
+    const double peak = c.peak_horizontal_speed(60.0);  // the peak of the first minute
+    c.scale_horizontal(speed > 0.0 ? speed / peak : 0.0);
+    const double yaw_w = 1.1;
+    const double yaw_amp = params.yaw_rate_rad_s / yaw_w;
+    yaw = [yaw_amp, yaw_w](double t) { return yaw_amp * std::sin(yaw_w * t); };
+  } else {
+    return fail(ErrorCode::kInvalidArgument,
+                "trajectory: unknown '{}' (hover|straight|figure8|yaw_spin|aggressive|file:<path>)",
+                name);
+  }
+  return std::shared_ptr<const Trajectory>(std::make_shared<AnalyticTrajectory>(c, yaw));
+}
+
+Result<std::vector<PoseSample>> parse_pose_samples(const std::string& text) {
+  std::vector<PoseSample> out;
+  std::istringstream lines(text);
+  std::string line;
+  int line_no = 0;
+  while (std::getline(lines, line)) {
+    ++line_no;
+    const auto first = line.find_first_not_of(" \t\r");
+    if (first == std::string::npos || line[first] == '#') continue;
+    std::istringstream fields(line);
+    std::array<double, 8> v{};
+    for (double& x : v) {
+      if (!(fields >> x)) {
+        return fail(ErrorCode::kParse, "trajectory file line {}: need 't tx ty tz qx qy qz qw'",
+                    line_no);
+      }
+    }
+    for (double x : v) {
+      if (!std::isfinite(x)) {
+        return fail(ErrorCode::kParse, "trajectory file line {}: non-finite value", line_no);
+      }
+    }
+    PoseSample s;
+    s.t_s = v[0];
+    s.p_world = Vec3(v[1], v[2], v[3]);
+    s.q_world_body = Quat(v[7], v[4], v[5], v[6]);
+    if (s.q_world_body.norm() < 0.5) {
+      return fail(ErrorCode::kParse, "trajectory file line {}: quaternion is not unit", line_no);
+    }
+    s.q_world_body.normalize();
+    if (!out.empty() && !(s.t_s > out.back().t_s)) {
+      return fail(ErrorCode::kParse, "trajectory file line {}: time {} does not increase", line_no,
+                  s.t_s);
+    }
+    out.push_back(s);
+  }
+  return out;
+}
+
+namespace {
+
+// Uniform cubic B-spline over knots k*dt; segment i (t in [i, i+1) dt) uses controls i-1..i+2.
+class SplineTrajectory final : public Trajectory {
+ public:
+  SplineTrajectory(double dt, std::vector<Vec3> positions, std::vector<Mat3> rotations,
+                   std::vector<double> yaws, bool file_attitude)
+      : dt_(dt),
+        p_(std::move(positions)),
+        r_(std::move(rotations)),
+        yaw_(std::move(yaws)),
+        file_attitude_(file_attitude) {
+    for (size_t k = 0; k + 1 < r_.size(); ++k) {
+      dlog_.push_back(log_so3(r_[k].transpose() * r_[k + 1]));
+    }
+  }
+
+  [[nodiscard]] double span_s() const override { return static_cast<double>(p_.size() - 3) * dt_; }
+
+  [[nodiscard]] Pva pva(double t) const override {
+    const auto [i, u, held] = locate(t);
+    const std::array<double, 4> b = basis(u);
+    const std::array<double, 4> db = dbasis(u);
+    const std::array<double, 4> ddb = ddbasis(u);
+    Pva s;
+    for (size_t j = 0; j < 4; ++j) {
+      const Vec3& c = p_[i - 1 + j];
+      s.p += b[j] * c;
+      s.v += db[j] / dt_ * c;
+      s.a += ddb[j] / (dt_ * dt_) * c;
+    }
+    if (held) {
+      s.v.setZero();
+      s.a.setZero();
+    }
+    return s;
+  }
+
+  [[nodiscard]] Mat3 rotation(double t) const override {
+    if (!file_attitude_) {
+      const auto [i, u, held] = locate(t);
+      const std::array<double, 4> b = basis(u);
+      double yaw = 0.0;
+      for (size_t j = 0; j < 4; ++j) yaw += b[j] * yaw_[i - 1 + j];
+      return tilt_attitude(pva(t).a, yaw);
+    }
+    const auto [i, u, held] = locate(t);
+    const double u2 = u * u;
+    const double u3 = u2 * u;
+    const std::array<double, 3> cb{(5.0 + 3.0 * u - 3.0 * u2 + u3) / 6.0,
+                                   (1.0 + 3.0 * u + 3.0 * u2 - 2.0 * u3) / 6.0, u3 / 6.0};
+    Mat3 r = r_[i - 1];
+    for (size_t j = 0; j < 3; ++j) r = r * exp_so3(cb[j] * dlog_[i - 1 + j]);
+    return r;
+  }
+
+ private:
+  struct Where {
+    size_t i;
+    double u;
+    bool held;
+  };
+  // Sim time 0 is knot 1 (the first with a full support).
+  [[nodiscard]] Where locate(double t) const {
+    const double span = span_s();
+    bool held = false;
+    if (t < 0.0) {
+      t = 0.0;
+      held = true;
+    } else if (t > span) {
+      t = span;
+      held = true;
+    }
+    const double x = t / dt_;
+    auto seg = static_cast<size_t>(std::floor(x));
+    const size_t last = p_.size() - 4;  // segments 0..last (controls seg..seg+3)
+    if (seg > last) seg = last;
+    return {seg + 1, x - static_cast<double>(seg), held};
+  }
+  static std::array<double, 4> basis(double u) {
+    const double u2 = u * u;
+    const double u3 = u2 * u;
+    return {(1 - 3 * u + 3 * u2 - u3) / 6.0, (4 - 6 * u2 + 3 * u3) / 6.0,
+            (1 + 3 * u + 3 * u2 - 3 * u3) / 6.0, u3 / 6.0};
+  }
+  static std::array<double, 4> dbasis(double u) {
+    const double u2 = u * u;
+    return {(-3 + 6 * u - 3 * u2) / 6.0, (-12 * u + 9 * u2) / 6.0, (3 + 6 * u - 9 * u2) / 6.0,
+            3 * u2 / 6.0};
+  }
+  static std::array<double, 4> ddbasis(double u) {
+    return {(6 - 6 * u) / 6.0, (-12 + 18 * u) / 6.0, (6 - 18 * u) / 6.0, 6 * u / 6.0};
+  }
+
+  double dt_;
+  std::vector<Vec3> p_;
+  std::vector<Mat3> r_;
+  std::vector<double> yaw_;
+  std::vector<Vec3> dlog_;
+  bool file_attitude_;
+};
+
+}  // namespace
+
+Result<std::shared_ptr<const Trajectory>> make_spline_trajectory(
+    const std::vector<PoseSample>& samples, const TrajectoryParams& params) {
+  const double dt = params.knot_dt_s;
+  if (!(dt >= 0.001 && dt <= 1.0)) {
+    return fail(ErrorCode::kOutOfRange, "knot_dt_s: must be in [0.001, 1] s, got {}", dt);
+  }
+  if (samples.size() < 2) {
+    return fail(ErrorCode::kInvalidArgument, "trajectory file: needs at least 2 poses, got {}",
+                samples.size());
+  }
+  const double t0 = samples.front().t_s;
+  const double total = samples.back().t_s - t0;
+  const auto knots = static_cast<size_t>(std::floor(total / dt + 1e-9)) + 1;
+  if (knots < 6) {
+    return fail(ErrorCode::kInvalidArgument,
+                "trajectory file: spans {:.3f} s, need at least {:.3f} s for the spline", total,
+                5.0 * dt);
+  }
+  std::vector<Vec3> positions;
+  std::vector<Mat3> rotations;
+  size_t s = 0;
+  for (size_t k = 0; k < knots; ++k) {
+    const double t = t0 + static_cast<double>(k) * dt;
+    while (s + 2 < samples.size() && samples[s + 1].t_s <= t) ++s;
+    const PoseSample& a = samples[s];
+    const PoseSample& b = samples[std::min(s + 1, samples.size() - 1)];
+    const double f = b.t_s > a.t_s ? std::clamp((t - a.t_s) / (b.t_s - a.t_s), 0.0, 1.0) : 0.0;
+    positions.push_back(a.p_world + f * (b.p_world - a.p_world));
+    rotations.push_back(a.q_world_body.slerp(f, b.q_world_body).toRotationMatrix());
+  }
+  // Heading for the quadrotor attitude: the body axis that is most horizontal on average.
+  size_t axis = 0;
+  double best = -1.0;
+  for (size_t a = 0; a < 3; ++a) {
+    double sum = 0.0;
+    for (const Mat3& r : rotations) sum += r.col(static_cast<Eigen::Index>(a)).head<2>().norm();
+    if (sum > best) {
+      best = sum;
+      axis = a;
+    }
+  }
+  std::vector<double> yaws;
+  for (const Mat3& r : rotations) {
+    const Vec3 h = r.col(static_cast<Eigen::Index>(axis));
+    double yaw = std::atan2(h.y(), h.x()) - (axis == 1 ? std::numbers::pi / 2 : 0.0);
+    if (!yaws.empty()) {  // unwrap
+      while (yaw - yaws.back() > std::numbers::pi) yaw -= 2 * std::numbers::pi;
+      while (yaw - yaws.back() < -std::numbers::pi) yaw += 2 * std::numbers::pi;
+    }
+    yaws.push_back(yaw);
+  }
+  double mean_z = 0.0;
+  for (const Vec3& p : positions) mean_z += p.z();
+  mean_z /= static_cast<double>(positions.size());
+  double min_z = std::numeric_limits<double>::infinity();
+  for (Vec3& p : positions) {
+    p.z() += params.height_m - mean_z;
+    min_z = std::min(min_z, p.z());
+  }
+  if (min_z < 0.1) {
+    return fail(ErrorCode::kOutOfRange,
+                "height_m: with the file's mean height moved to {} m the path goes down to {:.3f} "
+                "m (below 0.1 m); raise height_m",
+                params.height_m, min_z);
+  }
+  return std::shared_ptr<const Trajectory>(std::make_shared<SplineTrajectory>(
+      dt, std::move(positions), std::move(rotations), std::move(yaws), params.file_attitude));
+}
+
+}  // namespace vn::sim

@@ -1,0 +1,78 @@
+#pragma once
+// Smooth (C2 position, C1 attitude or better) vehicle trajectories in the world frame (z up).
+//
+// Time t is seconds since the simulation start. Analytic trajectories exist for all t; spline
+// trajectories hold their end poses outside their span.
+
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "core/geometry.hpp"
+#include "core/result.hpp"
+
+namespace vn::sim {
+
+/// Gravity in the world frame [m/s^2] (z up).
+inline const Vec3 kGravityWorld(0.0, 0.0, -9.81);
+
+/// Parameters shared by the built-in trajectories.
+struct TrajectoryParams {
+  double height_m{1.5};        ///< nominal height of the body above the ground [m]
+  double speed_m_s{1.0};       ///< peak horizontal speed [m/s] (hover ignores it)
+  double yaw_rate_rad_s{1.0};  ///< yaw_spin rate, aggressive's peak yaw rate [rad/s]
+  double knot_dt_s{0.05};      ///< file trajectories: B-spline knot spacing [s]
+  bool file_attitude{false};   ///< file: use the file's rotations; false = tilt into accel
+};
+
+/// Position, velocity, acceleration in the world frame.
+struct Pva {
+  Vec3 p{Vec3::Zero()};  ///< [m]
+  Vec3 v{Vec3::Zero()};  ///< [m/s]
+  Vec3 a{Vec3::Zero()};  ///< [m/s^2]
+};
+
+/// A vehicle trajectory: pose and its derivatives at any time.
+class Trajectory {
+ public:
+  virtual ~Trajectory() = default;
+  /// Position, velocity, acceleration at t [s].
+  [[nodiscard]] virtual Pva pva(double t) const = 0;
+  /// R_world_body at t.
+  [[nodiscard]] virtual Mat3 rotation(double t) const = 0;
+  /// Span over which the trajectory is defined without holding [s] (infinite if analytic).
+  [[nodiscard]] virtual double span_s() const = 0;
+
+  /// Angular rate of the body in the body frame [rad/s] (central difference of rotation(), h =
+  /// 1e-4 s: truncation ~1e-8 relative on these smooth curves).
+  [[nodiscard]] Vec3 omega_body(double t) const;
+  /// Specific force in the body frame [m/s^2]: R^T (a − g), what an ideal accelerometer reads.
+  [[nodiscard]] Vec3 specific_force_body(double t) const;
+  /// T_world_body at t.
+  [[nodiscard]] Iso3 pose(double t) const;
+};
+
+/// Quadrotor attitude: body z along the thrust (a − g), heading yaw [rad] about world z.
+Mat3 tilt_attitude(const Vec3& accel_world, double yaw_rad);
+
+/// A named built-in trajectory: hover, straight, figure8, yaw_spin, aggressive.
+Result<std::shared_ptr<const Trajectory>> make_builtin_trajectory(const std::string& name,
+                                                                  const TrajectoryParams& params);
+
+/// One timestamped pose of a trajectory file (`t tx ty tz qx qy qz qw`).
+struct PoseSample {
+  double t_s{0.0};                      ///< time [s]
+  Vec3 p_world{Vec3::Zero()};           ///< position [m]
+  Quat q_world_body{Quat::Identity()};  ///< orientation
+};
+
+/// Parses the text of a trajectory file; '#' lines are comments, extra columns are ignored.
+Result<std::vector<PoseSample>> parse_pose_samples(const std::string& text);
+
+/// Cubic B-spline through resampled poses (positions; rotations via a cumulative SO(3) spline
+/// or tilt-into-acceleration with the file's heading). The curve is shifted so its mean height
+/// is params.height_m and starts at t = 0.
+Result<std::shared_ptr<const Trajectory>> make_spline_trajectory(
+    const std::vector<PoseSample>& samples, const TrajectoryParams& params);
+
+}  // namespace vn::sim
