@@ -146,7 +146,9 @@ Result<MipTexture> MipTexture::create(const cv::Mat& gray8, double m_per_texel_x
     t.levels_.push_back(next);
   }
   for (size_t l = 0; l < t.levels_.size(); ++l) {
-    t.scale_.push_back(std::ldexp(1.0f, -static_cast<int>(l)));
+    const cv::Mat& m = t.levels_[l];
+    t.fast_.push_back({m.ptr<uint8_t>(0), static_cast<ptrdiff_t>(m.step[0]), m.cols - 1, m.rows - 1,
+                       std::ldexp(1.0f, -static_cast<int>(l))});
   }
   t.max_level_ = static_cast<int>(t.levels_.size()) - 1;
   return t;

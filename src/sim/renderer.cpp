@@ -1,6 +1,7 @@
 #include "sim/renderer.hpp"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <opencv2/core.hpp>
 #include <opencv2/core/utility.hpp>
@@ -92,6 +93,17 @@ void Renderer::render_add(const Iso3& T_world_cam, float weight, cv::Mat& acc) c
   const int w = k_.width;
 
   cv::parallel_for_(cv::Range(0, k_.height), [&](const cv::Range& rows) {
+    // Local copies of the level views: the float output writes cannot alias them.
+    constexpr int kMaxLevels = 24;
+    std::array<MipTexture::Level, kMaxLevels> cl{};
+    std::array<MipTexture::Level, kMaxLevels> dl{};
+    const int cmax = std::min(coarse.max_level(), kMaxLevels - 1);
+    const int dmax = use_detail ? std::min(detail.max_level(), kMaxLevels - 1) : 0;
+    for (int l = 0; l <= cmax; ++l)
+      cl[static_cast<size_t>(l)] = coarse.levels()[static_cast<size_t>(l)];
+    for (int l = 0; use_detail && l <= dmax; ++l) {
+      dl[static_cast<size_t>(l)] = detail.levels()[static_cast<size_t>(l)];
+    }
     for (int v = rows.start; v < rows.end; ++v) {
       auto* dst = acc.ptr<float>(v);
       const size_t base = static_cast<size_t>(v) * static_cast<size_t>(w);
@@ -112,14 +124,17 @@ void Renderer::render_add(const Iso3& T_world_cam, float weight, cv::Mat& acc) c
         // Footprint: geometric mean of the two axes, range·angle and range·angle/cos.
         const float footprint_m = lambda * ang[u] * std::sqrt(inv_cos);
         const float log_fp = fast_log2(footprint_m);
-        float value = coarse.sample(cs + gx * cinv_x, ct + gy * cinv_y, log_fp + clod_off);
+        float value = MipTexture::sample_levels(cl.data(), cmax, cs + gx * cinv_x, ct + gy * cinv_y,
+                                                log_fp + clod_off);
         if (use_detail) {
           const float dlod = log_fp + dlod_off;
           const float fade =
               std::clamp((kDetailFadeEnd - dlod) / (kDetailFadeEnd - kDetailFadeStart), 0.0f, 1.0f);
           if (fade > 0.0f) {
             const float w_eff = wd * fade;
-            value += w_eff * (detail.sample(ds + gx * dinv_x, dt + gy * dinv_y, dlod) - value);
+            value += w_eff * (MipTexture::sample_levels(dl.data(), dmax, ds + gx * dinv_x,
+                                                        dt + gy * dinv_y, dlod) -
+                              value);
           }
         }
         dst[u] += weight * value;

@@ -2,6 +2,7 @@
 // Ground-plane texture: mip-mapped, wrapping (the plane is infinite), procedural or from a file.
 
 #include <cmath>
+#include <cstddef>
 #include <cstdint>
 #include <cstring>
 #include <memory>
@@ -41,6 +42,31 @@ class MipTexture {
     return v0 + frac * (v1 - v0);
   }
 
+  /// Raw view of one level for the hot loop (no cv::Mat indirection).
+  struct Level {
+    const uint8_t* data;
+    ptrdiff_t step;
+    int mask_x;
+    int mask_y;
+    float scale;  // 2^-level
+  };
+  /// The levels as raw views (valid while this texture lives).
+  [[nodiscard]] const std::vector<Level>& levels() const { return fast_; }
+
+  /// sample() over a copy of levels(): lets a render loop keep the views in local memory that
+  /// its output writes cannot alias.
+  static float sample_levels(const Level* levels, int max_level, float s, float t, float lod) {
+    if (!(lod > 0.0f)) return bilinear_level(levels[0], s, t);
+    if (lod >= static_cast<float>(max_level)) return bilinear_level(levels[max_level], s, t);
+    const int l0 = static_cast<int>(lod);
+    const float frac = lod - static_cast<float>(l0);
+    const float v0 = bilinear_level(levels[l0], s, t);
+    const float v1 = bilinear_level(levels[l0 + 1], s, t);
+    return v0 + frac * (v1 - v0);
+  }
+  /// Highest mip level index.
+  [[nodiscard]] int max_level() const { return max_level_; }
+
   /// Ground size of a level-0 texel along world x / y [m].
   [[nodiscard]] double m_per_texel_x() const { return m_per_texel_x_; }
   [[nodiscard]] double m_per_texel_y() const { return m_per_texel_y_; }
@@ -54,22 +80,22 @@ class MipTexture {
 
  private:
   [[nodiscard]] float bilinear(int level, float s0, float t0) const {
-    const cv::Mat& img = levels_[static_cast<size_t>(level)];
-    const float scale = scale_[static_cast<size_t>(level)];
-    const float s = s0 * scale - 0.5f;
-    const float t = t0 * scale - 0.5f;
+    return bilinear_level(fast_[static_cast<size_t>(level)], s0, t0);
+  }
+
+  static float bilinear_level(const Level& lv, float s0, float t0) {
+    const float s = s0 * lv.scale - 0.5f;
+    const float t = t0 * lv.scale - 0.5f;
     const float fs = floor_fast(s);
     const float ft = floor_fast(t);
     const float a = s - fs;
     const float b = t - ft;
-    const int mx = img.cols - 1;
-    const int my = img.rows - 1;
-    const int i0 = static_cast<int>(fs) & mx;
-    const int i1 = (i0 + 1) & mx;
-    const int j0 = static_cast<int>(ft) & my;
-    const int j1 = (j0 + 1) & my;
-    const uint8_t* r0 = img.ptr<uint8_t>(j0);
-    const uint8_t* r1 = img.ptr<uint8_t>(j1);
+    const int i0 = static_cast<int>(fs) & lv.mask_x;
+    const int i1 = (i0 + 1) & lv.mask_x;
+    const int j0 = static_cast<int>(ft) & lv.mask_y;
+    const int j1 = (j0 + 1) & lv.mask_y;
+    const uint8_t* r0 = lv.data + static_cast<ptrdiff_t>(j0) * lv.step;
+    const uint8_t* r1 = lv.data + static_cast<ptrdiff_t>(j1) * lv.step;
     const float top = static_cast<float>(r0[i0]) + a * static_cast<float>(r0[i1] - r0[i0]);
     const float bot = static_cast<float>(r1[i0]) + a * static_cast<float>(r1[i1] - r1[i0]);
     return top + b * (bot - top);
@@ -82,7 +108,7 @@ class MipTexture {
   }
 
   std::vector<cv::Mat> levels_;
-  std::vector<float> scale_;  // 2^-level
+  std::vector<Level> fast_;
   int max_level_{0};
   double m_per_texel_x_{0.01};
   double m_per_texel_y_{0.01};
