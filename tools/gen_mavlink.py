@@ -138,12 +138,12 @@ def main():
              "  bool extension;             ///< MAVLink 2 extension (not in CRC_EXTRA)\n"
              "  std::string_view units;     ///< XML units attribute, may be empty\n};\n")
     h.append("/// One message's layout.\nstruct MessageInfo {\n"
-             "  uint32_t id;                         ///< message id\n"
              "  std::string_view name;               ///< XML name\n"
+             "  std::span<const FieldInfo> fields;   ///< wire order\n"
+             "  uint32_t id;                         ///< message id\n"
              "  uint8_t crc_extra;                   ///< seed byte folded into the frame CRC\n"
              "  uint8_t min_len;                     ///< base (v1) payload length\n"
-             "  uint8_t max_len;                     ///< with extensions\n"
-             "  std::span<const FieldInfo> fields;   ///< wire order\n};\n")
+             "  uint8_t max_len;                     ///< with extensions\n};\n")
     h.append("/// CRC seed and lengths of any message in the XML (also those we do not decode).\n"
              "struct CrcEntry {\n  uint32_t id;         ///< message id\n  uint8_t crc_extra;   ///< CRC seed\n"
              "  uint8_t min_len;     ///< base payload length\n  uint8_t max_len;     ///< with extensions\n};\n"
@@ -214,7 +214,7 @@ def main():
     cc.append("constexpr MessageInfo kInfos[] = {\n")
     for m in chosen:
         base, ext, min_len, max_len = layout(m)
-        cc.append(f"    {{{m['id']}, \"{m['name']}\", {crc_extra(m['name'], base)}, {min_len}, {max_len}, k{m['cls']}Fields}},\n")
+        cc.append(f"    {{\"{m['name']}\", k{m['cls']}Fields, {m['id']}, {crc_extra(m['name'], base)}, {min_len}, {max_len}}},\n")
     cc.append("};\n")
     cc.append("// Every message in the XML files, so frames we do not decode can still be CRC-checked.\n"
               "constexpr CrcEntry kCrcTable[] = {\n")

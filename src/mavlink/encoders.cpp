@@ -205,7 +205,8 @@ VisionSpeedEstimate vision_speed_estimate(const EstimatorOutput& out, const VioO
   m.z_m_s = static_cast<float>(p.velocity_frd_m_s.z());
   for (int i = 0; i < 3; ++i) {
     for (int j = 0; j < 3; ++j) {
-      m.covariance[static_cast<size_t>(i * 3 + j)] = static_cast<float>(p.velocity_cov_frd(i, j));
+      m.covariance[static_cast<size_t>(i) * 3 + static_cast<size_t>(j)] =
+          static_cast<float>(p.velocity_cov_frd(i, j));
     }
   }
   m.reset_counter = static_cast<uint8_t>(vio.reset_counter & 0xFF);

@@ -152,7 +152,7 @@ void Router::on_bytes(std::span<const uint8_t> bytes, int64_t now_ns) {
       auto it = handlers_.find(f.msgid);
       if (it == handlers_.end()) return;
       const RxMeta meta{now_ns, sample_time(*msg), f.sysid, f.compid};
-      deliver.push_back(Pending{f.msgid, std::move(*msg), meta});
+      deliver.push_back(Pending{f.msgid, *msg, meta});
     });
     stats_.inbound_delivered += deliver.size();
   }

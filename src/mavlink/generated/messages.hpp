@@ -30,12 +30,12 @@ struct FieldInfo {
 };
 /// One message's layout.
 struct MessageInfo {
-  uint32_t id;                        ///< message id
   std::string_view name;              ///< XML name
+  std::span<const FieldInfo> fields;  ///< wire order
+  uint32_t id;                        ///< message id
   uint8_t crc_extra;                  ///< seed byte folded into the frame CRC
   uint8_t min_len;                    ///< base (v1) payload length
   uint8_t max_len;                    ///< with extensions
-  std::span<const FieldInfo> fields;  ///< wire order
 };
 /// CRC seed and lengths of any message in the XML (also those we do not decode).
 struct CrcEntry {

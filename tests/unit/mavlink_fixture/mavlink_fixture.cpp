@@ -177,7 +177,7 @@ int decode_lines() {
 }  // namespace
 }  // namespace vn::mavlink
 
-int main(int argc, char** argv) {
+int main(int argc, char** argv) try {
   const std::string cmd = argc > 1 ? argv[1] : "";
   if (cmd == "emit") {
     uint8_t seq = 0;
@@ -188,4 +188,7 @@ int main(int argc, char** argv) {
   if (cmd == "decode") return vn::mavlink::decode_lines();
   std::fprintf(stderr, "usage: mavlink_fixture emit | decode < hex-lines\n");
   return 2;
+} catch (const std::exception& e) {
+  std::fprintf(stderr, "mavlink_fixture: %s\n", e.what());
+  return 3;
 }
