@@ -121,7 +121,9 @@ Result<FlowMeasurement> FlowProcessor::process(const cv::Mat& gray) {
                 gray.cols, gray.rows, camera_.width, camera_.height);
   }
   normalise(gray);
-  cv::buildOpticalFlowPyramid(norm_, pyr_cur_, win_, options_.pyramid_levels, false);
+  // With the Scharr derivatives stored, each frame's are computed once (KLT would redo them for
+  // every call otherwise: forward uses the previous frame's, backward the current one's).
+  cv::buildOpticalFlowPyramid(norm_, pyr_cur_, win_, options_.pyramid_levels, true);
 
   FlowMeasurement m;
   std::vector<cv::Point2f> keep_pts;
@@ -271,8 +273,25 @@ void FlowProcessor::track(int levels, Attempt& a) {
     back_.push_back(options_.use_motion_prior ? p - motion_[i] : p);
   }
   if (!index_.empty()) {
+    // The return trip only has to undo how far the tracks strayed from their prior, usually a
+    // pixel or two: search just the pyramid levels that reach the 90th percentile of it.
+    deviation_.clear();
+    for (size_t k = 0; k < index_.size(); ++k) {
+      const auto i = static_cast<size_t>(index_[k]);
+      const cv::Point2f d = back_[k] - pts_[i];  // = forward result − (start + prior)
+      deviation_.push_back(std::sqrt(d.dot(d)));
+    }
+    const auto p90 = deviation_.begin() + static_cast<std::ptrdiff_t>(deviation_.size() * 9 / 10);
+    std::nth_element(deviation_.begin(), p90, deviation_.end());
+    const double reach = 1.5 * static_cast<double>(*p90) + 2.0;
+    int back_levels = 0;
+    while (back_levels < levels &&
+           static_cast<double>(options_.lk_window_px / 2) * std::pow(2.0, back_levels) < reach) {
+      ++back_levels;
+    }
     cv::calcOpticalFlowPyrLK(pyr_cur_, pyr_prev_, in_cur_, back_, status_back_, err_back_, win_,
-                             levels, criteria, cv::OPTFLOW_USE_INITIAL_FLOW, options_.lk_min_eig);
+                             back_levels, criteria, cv::OPTFLOW_USE_INITIAL_FLOW,
+                             options_.lk_min_eig);
   }
   const float fb2 = static_cast<float>(options_.fb_max_error_px * options_.fb_max_error_px);
   a.tracked.clear();

@@ -137,7 +137,7 @@ class FlowProcessor {
   Attempt attempt_, retry_;
   std::vector<cv::Point2f> fwd_, back_, in_cur_;
   std::vector<uchar> status_, status_back_;
-  std::vector<float> err_, err_back_;
+  std::vector<float> err_, err_back_, deviation_;
   std::vector<int> index_;
   std::vector<int> cell_count_;
   std::vector<cv::KeyPoint> keypoints_;
