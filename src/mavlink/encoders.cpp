@@ -79,6 +79,8 @@ std::string_view to_string(Refusal r) {
       return "rate_limited";
     case Refusal::kUnsupported:
       return "unsupported";
+    case Refusal::kAccumulated:
+      return "accumulated";
     case Refusal::kCount:
       break;
   }
@@ -267,8 +269,40 @@ Encoded DialectEncoder::encode(const EstimatorOutput& out, const RangeReading* c
         flow.flow_scale_source == ScaleSourceKind::kRangefinder) {
       return refuse(Refusal::kStaleRange);
     }
+    const bool integrated = options_.firmware != Firmware::kArduPilot;
+    if (integrated && held_flow_) {
+      // Windows are contiguous ([t_prev, t_curr]); a gap means frames were lost: drop the held sum.
+      const FlowOutput& h = *held_flow_->flow;
+      const int64_t gap_ns = out.t_ns - flow.integration_time_us * kNsPerUs - held_flow_->t_ns;
+      if (std::abs(gap_ns) > 5 * kNsPerMs) {
+        held_flow_.reset();
+      } else {
+        EstimatorOutput merged = out;
+        FlowOutput& m = *merged.flow;
+        m.integrated_x += h.integrated_x;
+        m.integrated_y += h.integrated_y;
+        m.integrated_xgyro += h.integrated_xgyro;
+        m.integrated_ygyro += h.integrated_ygyro;
+        m.integrated_zgyro += h.integrated_zgyro;
+        m.integration_time_us += h.integration_time_us;
+        m.flow_quality = std::min(m.flow_quality, h.flow_quality);
+        m.flow_dx_px += h.flow_dx_px;
+        m.flow_dy_px += h.flow_dy_px;
+        const double dt = static_cast<double>(m.integration_time_us) * 1e-6;
+        m.flow_rate_x = m.integrated_x / dt;
+        m.flow_rate_y = m.integrated_y / dt;
+        held_flow_ = merged;
+      }
+    }
     if (last_flow_ns_ && out.t_ns - *last_flow_ns_ < options_.flow_min_interval_ns) {
-      return refuse(Refusal::kRateLimited);
+      if (!integrated) return refuse(Refusal::kRateLimited);  // ArduPilot takes rates: skip
+      if (!held_flow_) held_flow_ = out;
+      return refuse(Refusal::kAccumulated);
+    }
+    if (held_flow_) {
+      const EstimatorOutput merged = *held_flow_;
+      held_flow_.reset();
+      return encode_flow(merged, companion_range, fresh, time);
     }
     return encode_flow(out, companion_range, fresh, time);
   }

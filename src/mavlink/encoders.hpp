@@ -39,6 +39,7 @@ enum class Refusal : uint8_t {
   kStaleRange,    ///< flow scaled by a companion rangefinder that is stale or invalid
   kRateLimited,   ///< closer to the previous send than the stream's minimum interval
   kUnsupported,   ///< this firmware cannot take this half (iNav VIO)
+  kAccumulated,   ///< integrated flow held by the rate limit, summed into the next send
   kCount,
 };
 /// Short name of a refusal ("stale_sample", ...).
@@ -71,8 +72,9 @@ struct EncoderOptions {
   Firmware firmware{Firmware::kArduPilot};  ///< dialect
   uint8_t target_system{1};                 ///< FC system id (SET_GPS_GLOBAL_ORIGIN target)
   uint8_t flow_sensor_id{0};                ///< sensor_id in flow messages
-  int64_t flow_min_interval_ns{-1};  ///< -1: firmware default (ArduPilot 45 ms ≈ ≤22 Hz: EKF3 drops
-                                     ///< closer samples; PX4/iNav every sample)
+  int64_t flow_min_interval_ns{
+      -1};  ///< PX4/iNav sum held windows (integrated flow is never dropped); -1: firmware default
+            ///< (ArduPilot 45 ms ≈ ≤22 Hz: EKF3 drops closer samples; PX4/iNav every sample)
   int64_t vio_min_interval_ns{0};  ///< 0: every VIO output (ArduPilot needs ≥4 Hz, PX4 30–50 Hz)
   int64_t vio_max_age_ns{100 * kNsPerMs};    ///< VIO older than this is not sent
   int64_t range_max_age_ns{200 * kNsPerMs};  ///< companion range older than this is stale
@@ -131,6 +133,7 @@ class DialectEncoder {
   EncoderOptions options_;
   EncoderStats stats_;
   std::optional<int64_t> last_flow_ns_;
+  std::optional<EstimatorOutput> held_flow_;  // PX4/iNav: windows summed while rate-limited
   std::optional<int64_t> last_vio_ns_;
   std::optional<int64_t> last_range_ns_;
   bool origin_sent_{false};

@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <numbers>
+#include <set>
 #include <variant>
 
 #include "mavlink/crc.hpp"
@@ -65,6 +66,16 @@ const M& nth(const Encoded& e, size_t i) {
   const M* m = std::get_if<M>(&e.messages.at(i));
   EXPECT_NE(m, nullptr) << "message " << i << " is not " << M::kName;
   return *m;
+}
+
+TEST(Refusal, EveryReasonHasItsOwnName) {
+  std::set<std::string_view> names;
+  for (size_t i = 0; i < static_cast<size_t>(Refusal::kCount); ++i) {
+    names.insert(to_string(static_cast<Refusal>(i)));
+  }
+  EXPECT_EQ(names.size(), static_cast<size_t>(Refusal::kCount));
+  EXPECT_EQ(names.count("?"), 0u);
+  EXPECT_EQ(to_string(Refusal::kUnsupported), "unsupported");
 }
 
 TEST(Firmware, ParsesConfigNames) {
@@ -188,6 +199,37 @@ TEST(ArduPilotEncoder, OpticalFlowRatesPlusDistanceSensorDown) {
   ASSERT_EQ(e2.refusal, Refusal::kNone);
   EXPECT_EQ(e2.messages.size(), 1u);
   EXPECT_EQ(enc.stats().range_sent, 1u);
+}
+
+TEST(Px4Encoder, RateLimitSumsWindowsInsteadOfDroppingMotion) {
+  DialectEncoder enc({.firmware = Firmware::kPx4, .flow_min_interval_ns = 60 * kNsPerMs});
+  auto at = [](int64_t t, double ix, double gx, int q) {
+    auto r = flow_record(ix, -ix, gx, 0.0);
+    r.t_ns = t;
+    r.flow->flow_quality = q;
+    return r;
+  };
+  const int64_t w = 33'333 * kNsPerUs;
+  auto e0 = enc.encode(at(kT, 0.01, 0.001, 200), nullptr, kT, {});
+  ASSERT_EQ(e0.refusal, Refusal::kNone);
+  EXPECT_EQ(enc.encode(at(kT + w, 0.02, 0.002, 150), nullptr, kT + w, {}).refusal,
+            Refusal::kAccumulated);
+  auto e2 = enc.encode(at(kT + 2 * w, 0.03, 0.003, 180), nullptr, kT + 2 * w, {});
+  ASSERT_EQ(e2.refusal, Refusal::kNone);
+  const auto& m = nth<OpticalFlowRad>(e2, 0);
+  EXPECT_EQ(m.integration_time_us, 66'666u);  // both windows
+  EXPECT_FLOAT_EQ(m.integrated_x_rad, 0.05f);
+  EXPECT_FLOAT_EQ(m.integrated_y_rad, -0.05f);
+  EXPECT_FLOAT_EQ(m.integrated_xgyro_rad, 0.005f);
+  EXPECT_EQ(m.quality, 150);  // the worst of the summed windows
+  EXPECT_EQ(m.time_usec, static_cast<uint64_t>((kT + 2 * w) / 1000));
+  // A frame lost between held and new windows: the held sum is discarded, not bridged.
+  EXPECT_EQ(enc.encode(at(kT + 3 * w, 0.04, 0, 200), nullptr, kT + 3 * w, {}).refusal,
+            Refusal::kAccumulated);
+  auto e5 = enc.encode(at(kT + 5 * w, 0.07, 0, 200), nullptr, kT + 5 * w, {});
+  ASSERT_EQ(e5.refusal, Refusal::kNone);
+  EXPECT_EQ(nth<OpticalFlowRad>(e5, 0).integration_time_us, 33'333u);
+  EXPECT_FLOAT_EQ(nth<OpticalFlowRad>(e5, 0).integrated_x_rad, 0.07f);
 }
 
 TEST(ArduPilotEncoder, StaleOrInvalidRangefinderNeverScalesASentSample) {
