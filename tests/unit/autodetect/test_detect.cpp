@@ -201,7 +201,10 @@ TEST_F(DetectTest, FullDroneI2cAndUartWithFcPortUntouched) {
   auto r = detect(o);
   ASSERT_TRUE(r);
   EXPECT_EQ(r->fc_serial_port.value_or(""), "/dev/serial0");
-  for (const auto& p : opened_) EXPECT_EQ(p.find("ttyAMA0"), std::string::npos) << p;
+  const std::string fc_host =
+      (root_ / "dev/pts" / fs::path(fc.slave_path).filename()).string();
+  ASSERT_FALSE(opened_.empty());
+  for (const auto& p : opened_) EXPECT_NE(p, fc_host) << "the FC's port was opened";
   for (const auto& p : r->uart_probed) {
     EXPECT_NE(p, "/dev/serial0");
     EXPECT_NE(p, "/dev/ttyAMA0");
