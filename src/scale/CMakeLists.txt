@@ -1,0 +1,3 @@
+vn_module(scale
+  SOURCES mavlink_ladder.cpp
+  DEPS vn_core)
