@@ -420,7 +420,7 @@ void Link::run() {
       backoff_ns = std::min(backoff_ns * 2, options_.reconnect_max_ns);
       continue;
     }
-    backoff_ns = options_.reconnect_min_ns;
+    bool got_data = false;  // only a link that carried data resets the backoff
     {
       std::lock_guard<std::mutex> lock(mutex_);
       ++stats_.opens;
@@ -446,6 +446,7 @@ void Link::run() {
             break;
           }
           if (*n == 0) break;
+          got_data = true;
           {
             std::lock_guard<std::mutex> lock(mutex_);
             stats_.bytes_received += *n;
@@ -489,6 +490,7 @@ void Link::run() {
       }
     }
     if (!drop_reason.empty()) {
+      if (got_data) backoff_ns = options_.reconnect_min_ns;
       if (wait_or_stop(backoff_ns)) break;
       backoff_ns = std::min(backoff_ns * 2, options_.reconnect_max_ns);
     }

@@ -111,6 +111,28 @@ TEST(SerialLink, RawBytesBothWaysThroughAPseudoTerminal) {
   ::close(master);
 }
 
+TEST(SerialLink, HangUpDropsTheLinkAndItIsRetried) {
+  int master = -1, slave = -1;
+  char name[256] = {};
+  ASSERT_EQ(openpty(&master, &slave, name, nullptr, nullptr), 0);
+  auto link =
+      make_link(*parse_link_url(fmt::format("serial:{}:115200", name)),
+                LinkOptions{.reconnect_min_ns = 5 * kNsPerMs, .reconnect_max_ns = 20 * kNsPerMs});
+  ASSERT_TRUE(link);
+  (*link)->start();
+  ASSERT_TRUE(eventually([&] { return (*link)->stats().connected; }));
+  ::close(master);  // the USB adapter is unplugged
+  ASSERT_TRUE(eventually([&] { return (*link)->stats().link_drops >= 1; }));
+  // Reopening keeps being attempted (the slave of a closed master cannot be used again).
+  const auto opens = (*link)->stats().opens + (*link)->stats().open_failures;
+  ASSERT_TRUE(eventually([&] {
+    const auto st = (*link)->stats();
+    return st.opens + st.open_failures >= opens + 2;
+  }));
+  (*link)->stop();
+  ::close(slave);
+}
+
 TEST(SerialLink, MissingDeviceIsRetriedWithBackoffNotFatal) {
   auto link =
       make_link(*parse_link_url("serial:/nonexistent/ttyX:115200"),
