@@ -34,8 +34,11 @@ testing::SessionOptions random_options(uint64_t seed) {
   o.camera.fy = o.camera.fx * rng.uniform(0.99, 1.01);
   o.camera.cx = 319.5 + rng.uniform(-8.0, 8.0);
   o.camera.cy = 239.5 + rng.uniform(-8.0, 8.0);
-  o.camera.radtan = {rng.uniform(-0.30, -0.05), rng.uniform(0.0, 0.08), rng.uniform(-0.001, 0.001),
-                     rng.uniform(-0.001, 0.001)};
+  // Redraw until the simulator accepts the lens (strong barrel can fold over at the corners).
+  do {
+    o.camera.radtan = {rng.uniform(-0.30, -0.05), rng.uniform(0.0, 0.08),
+                       rng.uniform(-0.001, 0.001), rng.uniform(-0.001, 0.001)};
+  } while (!sim::validate(o.camera, "camera"));
   o.timeshift_cam_imu_s = rng.uniform(-0.046, -0.020);
   o.frames = 25;
   return o;
@@ -72,7 +75,7 @@ void accuracy_study(int runs) {
     const auto o = random_options(seed);
     auto s = testing::simulate_session(o, seed);
     if (!s) {
-      std::printf("%4d session failed: %s\n", k, s.error().message.c_str());
+      std::printf("%4d session failed: %s\n", static_cast<int>(seed), s.error().message.c_str());
       ++failures;
       continue;
     }

@@ -162,8 +162,7 @@ Result<std::string> write_camchain(const Camchain& chain) {
 }
 
 Result<Camchain> parse_camchain(std::string_view text, CamchainWarnings* warnings) {
-  // yaml-cpp reads YAML 1.2 and rejects a %YAML 1.1 directive only with a warning-level
-  // difference; both forms parse.
+  // yaml-cpp accepts the %YAML 1.1 directive (it only rejects major versions other than 1).
   YAML::Node root;
   try {
     root = YAML::Load(std::string(text));

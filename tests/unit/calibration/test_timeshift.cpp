@@ -75,5 +75,53 @@ TEST(Timeshift, FastMotionDefeatsGoldenSectionAloneButNotTheGrid) {
   EXPECT_GE(golden_failures, 3);
 }
 
+TEST(Timeshift, ErrorsNameWhatIsMissing) {
+  auto s = testing::simulate_session(poses_only(-0.03), 5);
+  ASSERT_TRUE(s);
+  const auto rot = rotations(*s, 0.0, 1);
+  auto none = estimate_timeshift(rot, {}, TimeshiftOptions{});
+  ASSERT_FALSE(none);
+  EXPECT_NE(none.error().message.find("no IMU samples"), std::string::npos);
+  // IMU only over the middle of the frames: too few pairs covered at every shift.
+  std::vector<ImuSample> cut;
+  for (const auto& m : s->imu) {
+    if (m.t_sample_ns > s->t_cam_ns[5] && m.t_sample_ns < s->t_cam_ns[12]) cut.push_back(m);
+  }
+  auto short_imu = estimate_timeshift(rot, cut, TimeshiftOptions{});
+  ASSERT_FALSE(short_imu);
+  EXPECT_NE(short_imu.error().message.find("inside the IMU window"), std::string::npos);
+  // A camera that does not rotate cannot show the offset.
+  std::vector<CameraRotationSample> still = rot;
+  for (auto& r : still) r.R_cam_board = rot[0].R_cam_board;
+  auto st = estimate_timeshift(still, s->imu, TimeshiftOptions{});
+  ASSERT_FALSE(st);
+  EXPECT_NE(st.error().message.find("barely rotates"), std::string::npos);
+  // Out-of-order IMU stamps.
+  auto shuffled = s->imu;
+  std::swap(shuffled[10], shuffled[11]);
+  auto order = estimate_timeshift(rot, shuffled, TimeshiftOptions{});
+  ASSERT_FALSE(order);
+  EXPECT_NE(order.error().message.find("imu[11]"), std::string::npos);
+  TimeshiftOptions bad;
+  bad.search_range_s = 2.0;
+  EXPECT_FALSE(estimate_timeshift(rot, s->imu, bad));
+}
+
+TEST(Timeshift, GyroIntegrationMatchesConstantRate) {
+  std::vector<ImuSample> imu;
+  for (int i = 0; i <= 100; ++i) {
+    ImuSample m;
+    m.t_sample_ns = i * 5'000'000;  // 200 Hz
+    m.gyro_rad_s = Vec3(0.3, -0.2, 1.1);
+    imu.push_back(m);
+  }
+  // A sub-sample interval: the rotation is exp(ω·dt) exactly.
+  auto r = integrate_gyro(imu, 12'345'678.0, 212'345'678.0);
+  ASSERT_TRUE(r);
+  EXPECT_TRUE(r->isApprox(exp_so3(Vec3(0.3, -0.2, 1.1) * 0.2), 1e-12));
+  EXPECT_FALSE(integrate_gyro(imu, -1.0, 1e6));
+  EXPECT_FALSE(integrate_gyro(imu, 0.0, 600e6));
+}
+
 }  // namespace
 }  // namespace vn::calibration
