@@ -241,6 +241,48 @@ TEST(SimRender, PositiveYawRateTurnsTheImageClockwise) {
   EXPECT_LT(median(dv_left), -1.0);
 }
 
+TEST(SimRender, PureRotationFlowMatchesDesignSection6) {
+  // DESIGN §6 (FRD body): Δu/fx = ∫ωx dt and Δv/fy = ∫ωy dt for a pure rotation. FLU shares x
+  // with FRD and flips y, so FLU roll +ω gives Δu = +fx·ω·dt and FLU pitch +ω (nose down) gives
+  // Δv = −fy·ω·dt at the image centre.
+  test::TempDir dir("rotation_sign");
+  const double rate = 0.8;
+  struct Case {
+    const char* name;
+    Vec3 axis_body;
+    Vec2 expected_per_rad;  // image flow per radian of body rotation, in focal lengths
+  };
+  for (const Case& c : {Case{"roll", Vec3::UnitX(), Vec2(1.0, 0.0)},
+                        Case{"pitch", Vec3::UnitY(), Vec2(0.0, -1.0)}}) {
+    const auto file =
+        write_pose_file(dir.path() / (std::string(c.name) + ".txt"), 1.0, 200.0, [&](double t) {
+          Iso3 T = Iso3::Identity();
+          // Small oscillation around level so the ground stays in view.
+          T.linear() = Eigen::AngleAxisd(rate * (t - 0.5), c.axis_body).toRotationMatrix();
+          T.translation() = Vec3(0, 0, 2.0);
+          return T;
+        });
+    SimOptions o;
+    o.trajectory = "file:" + file.string();
+    o.file_attitude = true;
+    o.height_m = 2.0;
+    o.camera.radtan = {0, 0, 0, 0};
+    o.duration_s = 0.8;
+    auto sim = Simulator::create(o);
+    ASSERT_TRUE(sim) << sim.error().describe();
+    const int64_t t0 = sim->frame_stamp_ns(12);  // near level (t = 0.45 s in the file)
+    const int64_t t1 = sim->frame_stamp_ns(13);
+    const Vec3 w = sim->truth_at(t0).omega_body_rad_s;
+    EXPECT_LT((w - rate * c.axis_body).norm(), 1e-6) << c.name;
+    const auto& k = sim->camera();
+    const auto flow = sim->true_flow_at(Vec2(k.cx, k.cy), t0, t1);
+    ASSERT_TRUE(flow);
+    const double angle = rate / o.camera_fps;
+    EXPECT_NEAR(flow->x(), c.expected_per_rad.x() * k.fx * angle, 0.05) << c.name;
+    EXPECT_NEAR(flow->y(), c.expected_per_rad.y() * k.fy * angle, 0.05) << c.name;
+  }
+}
+
 TEST(SimRender, TrueFlowMatchesTrackedFeaturesAtSeveralHeights) {
   for (double h : {0.5, 1.5, 8.0}) {
     SimOptions o;
