@@ -132,12 +132,22 @@ TEST(AprilGrid, MakeBoardWritesPngPdfAndTarget) {
   EXPECT_EQ(pdf->rfind("%PDF-1.4", 0), 0U);
   EXPECT_NE(pdf->find("/MediaBox [0 0 595.276 841.890]"), std::string::npos);
   EXPECT_NE(pdf->find("%%EOF"), std::string::npos);
-  // xref offsets point at the objects.
+  // Every xref offset points at its object, and startxref at the xref table.
   const auto xref = pdf->find("xref\n");
   ASSERT_NE(xref, std::string::npos);
   const auto first = pdf->find("0000000000 65535 f \n", xref) + 20;
-  const size_t off1 = std::stoul(pdf->substr(first, 10));
-  EXPECT_EQ(pdf->substr(off1, 7), "1 0 obj");
+  for (size_t obj = 1; obj <= 5; ++obj) {
+    const size_t off = std::stoul(pdf->substr(first + (obj - 1) * 20, 10));
+    EXPECT_EQ(pdf->substr(off, 7), std::to_string(obj) + " 0 obj") << obj;
+  }
+  const auto sx = pdf->find("startxref\n");
+  ASSERT_NE(sx, std::string::npos);
+  EXPECT_EQ(std::stoul(pdf->substr(sx + 10)), xref);
+  // The content stream's /Length is its byte count.
+  const auto len_at = pdf->find("/Length ");
+  const size_t len = std::stoul(pdf->substr(len_at + 8));
+  const auto stream_at = pdf->find("stream\n", len_at) + 7;
+  EXPECT_EQ(pdf->substr(stream_at + len, 9), "endstream");
   auto target = read_file(dir / "aprilgrid.yaml");
   ASSERT_TRUE(target);
   auto g = parse_target_yaml(*target);
