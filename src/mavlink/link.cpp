@@ -21,8 +21,9 @@
 namespace vn::mavlink {
 namespace {
 
+// Thread-safe (strerror is not): the I/O threads of several links format errors concurrently.
 std::string errno_text(int err) {
-  return std::strerror(err);
+  return std::error_code(err, std::generic_category()).message();
 }
 
 Result<sockaddr_in> resolve_ipv4(const std::string& host, uint16_t port) {
