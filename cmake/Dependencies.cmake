@@ -13,11 +13,11 @@ find_package(PkgConfig REQUIRED)
 pkg_check_modules(APRILTAG REQUIRED IMPORTED_TARGET apriltag)
 pkg_check_modules(SYSTEMD REQUIRED IMPORTED_TARGET libsystemd)
 
-# cpp-httplib is header-only in Debian and ships no CMake package.
-find_path(HTTPLIB_INCLUDE_DIR httplib.h REQUIRED)
+# Debian builds cpp-httplib as a shared library with OpenSSL/zlib/brotli support; its pkg-config
+# file carries the matching defines, which the header's class layouts depend on.
+pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
 add_library(vn_httplib INTERFACE)
-target_include_directories(vn_httplib SYSTEM INTERFACE ${HTTPLIB_INCLUDE_DIR})
-target_link_libraries(vn_httplib INTERFACE Threads::Threads)
+target_link_libraries(vn_httplib INTERFACE PkgConfig::HTTPLIB Threads::Threads)
 
 if(VN_BUILD_TESTS)
   find_package(GTest REQUIRED)

@@ -1,0 +1,2 @@
+vn_test(test_app_api THREADED SOURCES test_http_api.cpp test_event_bus.cpp DEPS vn_app vn_httplib)
+vn_test(test_sim_run SOURCES test_sim_run.cpp DEPS vn_app)
