@@ -183,4 +183,13 @@ ParserStats Router::parser_stats() const {
   return parser_.stats();
 }
 
+std::map<uint16_t, SenderStats> Router::sender_stats() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return parser_.senders();
+}
+void Router::resend_origin() {
+  std::lock_guard<std::mutex> lock(mutex_);
+  encoder_.resend_origin();
+}
+
 }  // namespace vn::mavlink

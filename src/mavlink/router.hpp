@@ -5,6 +5,7 @@
 
 #include <cstdint>
 #include <functional>
+#include <map>
 #include <mutex>
 #include <optional>
 #include <span>
@@ -97,6 +98,10 @@ class Router {
   [[nodiscard]] EncoderStats encoder_stats() const;
   /// Inbound parser counters.
   [[nodiscard]] ParserStats parser_stats() const;
+  /// Inbound per-sender counters (frames, sequence gaps), keyed by (sysid << 8 | compid).
+  [[nodiscard]] std::map<uint16_t, SenderStats> sender_stats() const;
+  /// Sends SET_GPS_GLOBAL_ORIGIN again with the next VIO output (e.g. after the FC rebooted).
+  void resend_origin();
 
  private:
   struct Component {

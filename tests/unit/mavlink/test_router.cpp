@@ -295,6 +295,9 @@ TEST(Router, InboundOnlyFromTheFcSystem) {
   EXPECT_EQ(heartbeats, 1);
   EXPECT_EQ(router.stats().inbound_foreign, 1u);
   EXPECT_EQ(router.stats().inbound_delivered, 2u);
+  const auto senders = router.sender_stats();
+  EXPECT_EQ(senders.at((3 << 8) | 1).frames, 2u);
+  EXPECT_EQ(senders.at((255 << 8) | 190).frames, 1u);
 }
 
 TEST(Router, InavSendsMspFramesAndNoMavlink) {
