@@ -142,7 +142,7 @@ class Capture : public benchmark::ConsoleReporter {
   void ReportRuns(const std::vector<Run>& runs) override {
     for (const auto& r : runs) {
       if (r.run_type == Run::RT_Iteration && !r.error_occurred)
-        times[r.benchmark_name()] = r.GetAdjustedRealTime();
+        times[r.run_name.str()] = r.GetAdjustedCPUTime();
     }
     ConsoleReporter::ReportRuns(runs);
   }
@@ -157,7 +157,8 @@ int main(int argc, char** argv) {
   if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
   Capture reporter;
   benchmark::RunSpecifiedBenchmarks(&reporter);
-  std::printf("\nper-frame time ratios (one thread, same frames):\n");
+  // CPU time, not wall time: the ratios should not depend on what else the machine runs.
+  std::printf("\nper-frame CPU time ratios (one thread, same frames):\n");
   for (const int w : {320, 640}) {
     const std::string a = "/" + std::to_string(w);
     const auto& t = reporter.times;

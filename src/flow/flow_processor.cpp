@@ -74,6 +74,7 @@ void FlowProcessor::reset() {
   motion_.clear();
   ages_.clear();
   median_motion_ = {0.f, 0.f};
+  next_levels_ = -1;
 }
 
 int FlowProcessor::cell_of(const cv::Point2f& p) const {
@@ -133,12 +134,20 @@ Result<FlowMeasurement> FlowProcessor::process(const cv::Mat& gray) {
 
   if (have_prev_ && !pts_.empty()) {
     Attempt& a = attempt_;
-    track(options_.pyramid_levels, a);
+    // Most frames follow their motion prior to within a pixel or two, so the first try searches
+    // only the pyramid levels last frame's deviations needed; the full pyramid is the retry.
+    const int first_levels = next_levels_ < 0 ? options_.pyramid_levels : next_levels_;
+    const auto poor = [&](const Attempt& t, double ratio) {
+      return t.inliers < static_cast<int>(ratio * static_cast<double>(pts_.size()));
+    };
+    track(first_levels, a);
+    if (poor(a, options_.retry_inlier_ratio) && first_levels < options_.pyramid_levels) {
+      track(options_.pyramid_levels, retry_);
+      if (retry_.inliers > a.inliers) std::swap(attempt_, retry_);
+    }
     // Fine periodic texture aliases on the coarse levels and scatters the tracks; the fine
-    // levels alone (from the motion prior) then lock on. Only paid for when the first try is poor.
-    if (options_.fallback_levels < options_.pyramid_levels &&
-        a.inliers <
-            static_cast<int>(options_.fallback_inlier_ratio * static_cast<double>(pts_.size()))) {
+    // levels alone (from the motion prior) then lock on. Only paid for when the tries are poor.
+    if (poor(a, options_.fallback_inlier_ratio) && options_.fallback_levels < first_levels) {
       track(options_.fallback_levels, retry_);
       if (retry_.inliers > a.inliers) std::swap(attempt_, retry_);
     }
@@ -211,6 +220,7 @@ Result<FlowMeasurement> FlowProcessor::process(const cv::Mat& gray) {
         my.push_back(d.y);
       }
       median_motion_ = {median_of(mx), median_of(my)};
+      next_levels_ = levels_for_reach(2.0 * a.p90_deviation_px + 3.0);
     } else {
       // No trustworthy motion: report nothing, keep only tracks that passed the round trip, and
       // forget the prior (a stale prior could lock tracks onto the wrong period of a pattern).
@@ -232,6 +242,7 @@ Result<FlowMeasurement> FlowProcessor::process(const cv::Mat& gray) {
         keep_ages.push_back(ages_[i] + 1);
       }
       median_motion_ = {0.f, 0.f};
+      next_levels_ = -1;
     }
   }
   pts_.swap(keep_pts);
@@ -242,6 +253,15 @@ Result<FlowMeasurement> FlowProcessor::process(const cv::Mat& gray) {
   std::swap(pyr_prev_, pyr_cur_);
   have_prev_ = true;
   return m;
+}
+
+int FlowProcessor::levels_for_reach(double reach_px) const {
+  int levels = 0;
+  while (levels < options_.pyramid_levels &&
+         static_cast<double>(options_.lk_window_px / 2) * std::pow(2.0, levels) < reach_px) {
+    ++levels;
+  }
+  return std::max(levels, 1);
 }
 
 void FlowProcessor::track(int levels, Attempt& a) {
@@ -283,12 +303,8 @@ void FlowProcessor::track(int levels, Attempt& a) {
     }
     const auto p90 = deviation_.begin() + static_cast<std::ptrdiff_t>(deviation_.size() * 9 / 10);
     std::nth_element(deviation_.begin(), p90, deviation_.end());
-    const double reach = 1.5 * static_cast<double>(*p90) + 2.0;
-    int back_levels = 0;
-    while (back_levels < levels &&
-           static_cast<double>(options_.lk_window_px / 2) * std::pow(2.0, back_levels) < reach) {
-      ++back_levels;
-    }
+    a.p90_deviation_px = static_cast<double>(*p90);
+    const int back_levels = std::min(levels, levels_for_reach(2.0 * a.p90_deviation_px + 4.0));
     cv::calcOpticalFlowPyrLK(pyr_cur_, pyr_prev_, in_cur_, back_, status_back_, err_back_, win_,
                              back_levels, criteria, cv::OPTFLOW_USE_INITIAL_FLOW,
                              options_.lk_min_eig);
@@ -308,6 +324,7 @@ void FlowProcessor::track(int levels, Attempt& a) {
     a.min_eig.push_back(err_[i]);
   }
   undistort(a.cur_px, a.cur_norm);
+  if (index_.empty()) a.p90_deviation_px = 0.0;
   a.h.release();
   a.inliers = 0;
   if (static_cast<int>(a.tracked.size()) >= options_.min_inliers) {
@@ -348,7 +365,12 @@ void FlowProcessor::replenish(FlowMeasurement& m) {
     for (int cx = 0; cx < cols; ++cx) {
       const auto cell = static_cast<size_t>(cy * cols + cx);
       int need = options_.features_per_cell - cell_count_[cell];
-      if (need <= 0) continue;
+      // Empty cells always get a search (spread); partly filled ones only while the budget has
+      // room, so a cell that simply has little texture is not searched again every frame.
+      if (need <= 0 || (cell_count_[cell] > 0 &&
+                        static_cast<double>(pts_.size()) >= 0.9 * options_.max_features)) {
+        continue;
+      }
       if (static_cast<int>(pts_.size()) >= options_.max_features) break;
       const int x0 = cx * camera_.width / cols;
       const int x1 = (cx + 1) * camera_.width / cols;
@@ -362,9 +384,13 @@ void FlowProcessor::replenish(FlowMeasurement& m) {
       if (keypoints_.empty() && cell_count_[cell] == 0) {
         cv::FAST(norm_(roi), keypoints_, std::max(6, options_.fast_threshold / 2), true);
       }
-      std::sort(
-          keypoints_.begin(), keypoints_.end(),
-          [](const cv::KeyPoint& a, const cv::KeyPoint& b) { return a.response > b.response; });
+      // The strongest few are enough: a partial sort, not a full one.
+      const auto take = std::min(keypoints_.size(), static_cast<size_t>(4 * need));
+      std::partial_sort(keypoints_.begin(), keypoints_.begin() + static_cast<std::ptrdiff_t>(take),
+                        keypoints_.end(), [](const cv::KeyPoint& a, const cv::KeyPoint& b) {
+                          return a.response > b.response;
+                        });
+      keypoints_.resize(take);
       for (const auto& kp : keypoints_) {
         if (need <= 0 || static_cast<int>(pts_.size()) >= options_.max_features) break;
         const cv::Point2f p(kp.pt.x + static_cast<float>(roi.x),

@@ -17,37 +17,35 @@ namespace vn::flow {
 
 /// Tuning of the flow processor; the defaults suit 320×240 … 640×480 at 20–60 fps.
 struct FlowOptions {
-  int pyramid_levels{3};       ///< highest pyramid level (0-based); 3 reaches ~80 px/frame
-  int lk_window_px{15};        ///< KLT window side [px] at every level
-  int lk_max_iterations{12};   ///< KLT iterations per level
-  double lk_epsilon_px{0.02};  ///< KLT stops when the update is below this [px]
-  double lk_min_eig{1e-4};   ///< KLT drops features whose gradient matrix is weaker (OpenCV units)
-  int grid_cols{8};          ///< detection grid columns; each cell keeps its own features
-  int grid_rows{6};          ///< detection grid rows
-  int features_per_cell{5};  ///< a cell with fewer tracked features gets new detections
-  int max_features{240};     ///< cap on tracked features (cost is linear in it)
-  int fast_threshold{14};    ///< FAST threshold on the normalised image (intensity units)
-  int min_feature_distance_px{8};  ///< new features keep at least this far from existing ones
-  int border_px{8};                ///< features closer to the image edge are dropped
+  int pyramid_levels{3};           ///< highest pyramid level (0-based); 3 reaches ~80 px/frame
+  int lk_window_px{11};            ///< KLT window side [px] at every level
+  int lk_max_iterations{12};       ///< KLT iterations per level
+  double lk_epsilon_px{0.02};      ///< KLT stops when the update is below this [px]
+  double lk_min_eig{1e-4};         ///< KLT drops weaker gradient matrices (OpenCV units)
+  int grid_cols{8};                ///< detection grid columns; each cell keeps its own features
+  int grid_rows{6};                ///< detection grid rows
+  int features_per_cell{4};        ///< a cell with fewer tracked features gets new detections
+  int max_features{160};           ///< cap on tracked features (cost is linear in it)
+  int fast_threshold{14};          ///< FAST threshold on the normalised image (intensity units)
+  int min_feature_distance_px{8};  ///< new features keep this far from existing ones [px]
+  int border_px{8};                ///< features closer to the image edge are dropped [px]
   double fb_max_error_px{0.6};     ///< forward-backward round-trip error above this rejects a track
-  double ransac_threshold_px{1.0};  ///< homography inlier threshold (converted to normalised units)
+  double ransac_threshold_px{1.0};  ///< homography inlier threshold (converted to normalised)
   int ransac_max_iterations{300};   ///< RANSAC iterations cap (it stops earlier when confident)
   int min_inliers{10};              ///< fewer inliers than this → invalid (quality 0)
-  double inlier_count_scale{80.0};  ///< count term 1 − exp(−n/scale): 80 → 0.71 at 100, 0.95 at 240
-  double residual_scale_px{0.35};  ///< residual term 1/(1 + (rms/scale)²)
-  double texture_ref{
-      5000.0};  ///< median raw min-eigenvalue giving a full texture score (√ ramp below)
-  double normalise_target_std{
-      40.0};                       ///< images are gain-normalised to this std (brightness changes)
-  double normalise_max_gain{3.0};  ///< cap on that gain so sensor noise on blank scenes stays small
-  int fallback_levels{
-      1};  ///< pyramid levels of the retry when the first try is poor (periodic texture)
-  double fallback_inlier_ratio{
-      0.5};  ///< retry when inliers are below this fraction of the tracks tried
-  bool use_motion_prior{
-      true};                 ///< start each track at its last displacement (large, smooth motion)
-  int min_quality{8};        ///< a computed quality below this is reported as 0 (invalid)
-  double min_texture{0.25};  ///< texture score below this (min-eig < 1/16 of texture_ref) → invalid
+  double inlier_count_scale{80.0};  ///< count term 1 − exp(−n/scale): 0.71 at 100, 0.86 at 160
+  double residual_scale_px{0.35};   ///< residual term 1/(1 + (rms/scale)²)
+  double texture_ref{5000.0};  ///< median raw min-eigenvalue for a full texture score (√ ramp)
+  double normalise_target_std{40.0};  ///< frames are gain-normalised to this std (brightness)
+  double normalise_max_gain{3.0};     ///< cap on that gain so noise on blank scenes stays small
+  /// A first try on a reduced pyramid (from the motion prior) with fewer inliers than this
+  /// fraction of the tracks is redone on the full pyramid.
+  double retry_inlier_ratio{0.8};
+  int fallback_levels{1};  ///< levels of the last retry (periodic texture aliases coarse)
+  double fallback_inlier_ratio{0.5};  ///< that retry runs below this inlier fraction
+  bool use_motion_prior{true};        ///< start each track at its last displacement (smooth motion)
+  int min_quality{8};                 ///< a computed quality below this is reported as 0 (invalid)
+  double min_texture{0.25};  ///< texture score below this (min-eig < texture_ref/16) → invalid
   double max_scale_change{0.25};  ///< |scale − 1| between frames above this → invalid
   double max_rotation_rad{0.6};   ///< |rotation| between frames above this → invalid
 };
@@ -55,8 +53,8 @@ struct FlowOptions {
 /// Image motion between the previous and the current frame.
 struct FlowMeasurement {
   bool valid{false};  ///< false: no usable motion (first frame, low texture, fit failed)
-  int quality{
-      0};  ///< 0 invalid … 255 excellent (count × spread × residual × texture × inlier ratio)
+  /// 0 invalid … 255 excellent (count × spread × residual × texture × inlier ratio).
+  int quality{0};
   /// Motion of the image content at the principal point in undistorted normalised coordinates
   /// (x right, y down); for small angles the camera's angular flow [rad]. Zero when invalid.
   Vec2 delta_norm{Vec2::Zero()};
@@ -71,8 +69,8 @@ struct FlowMeasurement {
   double spread{0.0};       ///< fraction of grid cells holding an inlier, 0–1
   double residual_px{0.0};  ///< RMS inlier residual [px]
   double texture{0.0};      ///< texture score 0–1 from the features' gradient strength
-  double min_eig_raw{
-      0.0};  ///< median min-eigenvalue of the inliers' gradient matrix, raw-intensity units
+  /// Median min-eigenvalue of the inliers' gradient matrix, in raw-intensity units.
+  double min_eig_raw{0.0};
 };
 
 /// Tracks features from frame to frame and measures the image motion. Not thread-safe; one
@@ -107,7 +105,10 @@ class FlowProcessor {
     std::vector<uchar> mask;             // RANSAC inlier flags
     cv::Mat h;                           // homography prev → cur (normalised), empty on failure
     int inliers{0};
+    double p90_deviation_px{0.0};  // 90th percentile of |forward result − prior| [px]
   };
+  // Fewest pyramid levels (≥ 1) whose KLT search reaches reach_px.
+  [[nodiscard]] int levels_for_reach(double reach_px) const;
   void track(int levels, Attempt& a);
   void normalise(const cv::Mat& gray);
   void replenish(FlowMeasurement& m);
@@ -132,6 +133,7 @@ class FlowProcessor {
   std::vector<cv::Point2f> motion_;    // last displacement [px], the prior for the next frame
   std::vector<int> ages_;
   cv::Point2f median_motion_{0.f, 0.f};
+  int next_levels_{-1};  // levels of the next first try; −1 = the full pyramid
 
   // Scratch buffers reused every frame.
   Attempt attempt_, retry_;
