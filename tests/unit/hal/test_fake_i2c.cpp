@@ -86,3 +86,32 @@ TEST(FakeI2cBus, DisappearAndReappear) {
 
 }  // namespace
 }  // namespace vn::hal
+
+#include <filesystem>
+#include <fstream>
+
+namespace vn::hal {
+namespace {
+
+// The real i2c-dev bus can only be exercised on its error paths here (no I2C adapter).
+TEST(LinuxI2cBus, MissingDeviceIsNotFound) {
+  auto bus = LinuxI2cBus::open("/nonexistent/i2c-9");
+  ASSERT_FALSE(bus);
+  EXPECT_EQ(bus.error().code, ErrorCode::kNotFound);
+  EXPECT_NE(bus.error().message.find("/nonexistent/i2c-9"), std::string::npos);
+}
+
+TEST(LinuxI2cBus, NonAdapterRefusesTheTransfer) {
+  const auto p = std::filesystem::temp_directory_path() / "vn_not_an_i2c_adapter";
+  std::ofstream(p) << "x";
+  auto bus = LinuxI2cBus::open(p.string());
+  ASSERT_TRUE(bus) << bus.error().describe();
+  auto r = read_reg8(**bus, 0x29, 0x00);  // I2C_RDWR on a regular file: ENOTTY
+  ASSERT_FALSE(r);
+  EXPECT_EQ(r.error().code, ErrorCode::kIo);
+  EXPECT_NE(r.error().message.find("0x29"), std::string::npos);
+  std::filesystem::remove(p);
+}
+
+}  // namespace
+}  // namespace vn::hal

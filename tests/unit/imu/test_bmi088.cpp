@@ -73,6 +73,24 @@ TEST_F(Bmi088Test, WakesAccelAndConfiguresRanges) {
   EXPECT_EQ(log[1], (std::pair<uint16_t, uint8_t>{0x7D, 0x04}));
 }
 
+TEST_F(Bmi088Test, RejectsInvalidRangeCodes) {
+  auto o = opts();
+  o.gyro_range = 5;
+  Bmi088I2c imu(bus, clock, o);
+  auto r = imu.init();
+  ASSERT_FALSE(r);
+  EXPECT_EQ(r.error().code, ErrorCode::kInvalidArgument);
+}
+
+TEST_F(Bmi088Test, RangeReadbackMismatchIsAnError) {
+  // A part that ignores range writes would silently scale by the wrong factor.
+  gyr->set_write_hook(0x0F, [this](uint16_t, uint8_t) { gyr->set(0x0F, 0x02); });
+  Bmi088I2c imu(bus, clock, opts());
+  auto r = imu.init();
+  ASSERT_FALSE(r);
+  EXPECT_NE(r.error().message.find("readback"), std::string::npos);
+}
+
 TEST_F(Bmi088Test, ScalesLittleEndianDataIntoBodyUnits) {
   acc->set_accel_g(Vec3(0.5, -0.25, 1.0));
   gyr->set_rate_dps(Vec3(100.0, -250.0, 1000.0));

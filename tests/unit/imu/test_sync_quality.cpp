@@ -89,6 +89,15 @@ TEST(SyncQuality, NegativeAndLargeOffsets) {
   EXPECT_EQ(r->band, SyncBand::kRed);
 }
 
+TEST(SyncQuality, BeyondTheSearchRangeIsFlaggedRed) {
+  Scenario sc(0.120);  // 120 ms: outside the ±80 ms search
+  auto q = sc.meter.measure(sc.aligner, 0.0);
+  ASSERT_TRUE(q);
+  EXPECT_TRUE(q->at_search_limit);
+  EXPECT_EQ(q->band, SyncBand::kRed);
+  EXPECT_GE(q->abs_offset_ms, 79.0);
+}
+
 TEST(SyncQuality, NoEstimateWithoutExcitationOrData) {
   Scenario flat(0.020, 0.0, true);
   EXPECT_FALSE(flat.meter.measure(flat.aligner, 0.0));  // constant rate: timing unobservable
