@@ -226,6 +226,14 @@ void detect_uart(const DetectOptions& o, const Clock& clock, DetectReport& r) {
     const std::string canon = o.tree.canonical(port);
     if (fc_canonical && canon == *fc_canonical) continue;  // never touch the FC's port
     if (!seen.insert(canon).second) continue;              // same port under another name
+    // PCs expose 4–32 ttyS nodes with no UART behind them; the 8250 driver says so with
+    // type 0 (PORT_UNKNOWN). Listening on those would only add seconds to start-up.
+    const std::string tty = fs::path(canon).filename().string();
+    if (starts_with(tty, "ttyS")) {
+      if (auto type = o.tree.read_line("/sys/class/tty/" + tty + "/type"); type && *type == "0") {
+        continue;
+      }
+    }
     const std::string host = o.tree.host_path(port).string();
     rangefinder::TfLunaOptions to;
     to.read_timeout_ms = 20;

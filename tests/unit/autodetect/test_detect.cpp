@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 #include <poll.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -190,6 +191,8 @@ TEST_F(DetectTest, FullDroneI2cAndUartWithFcPortUntouched) {
   add_pty("ttyAMA0", fc);
   fs::create_symlink("ttyAMA0", root_ / "dev/serial0");
   touch("dev/ttyS0");  // a plain file: tcgetattr fails → a problem, not a crash
+  touch("dev/ttyS1");  // a phantom 8250 port (type 0): not even opened
+  touch("sys/class/tty/ttyS1/type", "0\n");
   for (int i = 0; i < 20; ++i)
     ASSERT_TRUE(tfluna.send(rangefinder::encode_tfluna_frame(180, 900, 2248)));
   // The FC streams bytes that happen to look like TF-Luna frames: it must still not be opened.
@@ -201,10 +204,11 @@ TEST_F(DetectTest, FullDroneI2cAndUartWithFcPortUntouched) {
   auto r = detect(o);
   ASSERT_TRUE(r);
   EXPECT_EQ(r->fc_serial_port.value_or(""), "/dev/serial0");
-  const std::string fc_host =
-      (root_ / "dev/pts" / fs::path(fc.slave_path).filename()).string();
+  const std::string fc_host = (root_ / "dev/pts" / fs::path(fc.slave_path).filename()).string();
   ASSERT_FALSE(opened_.empty());
   for (const auto& p : opened_) EXPECT_NE(p, fc_host) << "the FC's port was opened";
+  EXPECT_EQ(std::count(r->uart_probed.begin(), r->uart_probed.end(), "/dev/ttyS1"), 0);
+  EXPECT_EQ(std::count(r->uart_probed.begin(), r->uart_probed.end(), "/dev/ttyS0"), 1);
   for (const auto& p : r->uart_probed) {
     EXPECT_NE(p, "/dev/serial0");
     EXPECT_NE(p, "/dev/ttyAMA0");
