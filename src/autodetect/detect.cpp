@@ -235,6 +235,8 @@ void detect_uart(const DetectOptions& o, const Clock& clock, DetectReport& r) {
       }
     }
     const std::string host = o.tree.host_path(port).string();
+    std::error_code ec;
+    if (fs::is_directory(host, ec)) continue;  // /dev/serial/ holds by-id links, not a port
     rangefinder::TfLunaOptions to;
     to.read_timeout_ms = 20;
     to.silence_timeout_ns = int64_t{o.uart_listen_ms} * kNsPerMs;

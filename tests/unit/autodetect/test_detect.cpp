@@ -1,6 +1,7 @@
 // Autodetect against fake device trees: a temp dir with /dev, /sys, /etc; V4L2 answered through
 // the QUERYCAP seam; I2C buses are fake buses with chip models; serial ports are real ptys
 // linked into the fake /dev.
+#include <fmt/ranges.h>
 #include <gtest/gtest.h>
 #include <poll.h>
 
@@ -190,6 +191,7 @@ TEST_F(DetectTest, FullDroneI2cAndUartWithFcPortUntouched) {
   add_pty("ttyUSB0", tfluna);
   add_pty("ttyAMA0", fc);
   fs::create_symlink("ttyAMA0", root_ / "dev/serial0");
+  fs::create_directories(root_ / "dev/serial/by-id");  // udev's directory, not a port
   touch("dev/ttyS0");  // a plain file: tcgetattr fails → a problem, not a crash
   touch("dev/ttyS1");  // a phantom 8250 port (type 0): not even opened
   touch("sys/class/tty/ttyS1/type", "0\n");
