@@ -102,6 +102,45 @@ std::string base64_encode(std::string_view bytes) {
   return out;
 }
 
+std::string result_to_json(const CalibrationResult& r) {
+  nlohmann::json j;
+  j["cameraModel"] = r.camera_model;
+  j["fx"] = r.fx;
+  j["fy"] = r.fy;
+  j["cx"] = r.cx;
+  j["cy"] = r.cy;
+  j["width"] = r.width;
+  j["height"] = r.height;
+  j["distortionModel"] = r.distortion_model;
+  j["distortion"] = r.distortion;
+  j["T_cam_imu"] = nlohmann::json::array();
+  for (int row = 0; row < 4; ++row) {
+    j["T_cam_imu"].push_back(
+        {r.T_cam_imu(row, 0), r.T_cam_imu(row, 1), r.T_cam_imu(row, 2), r.T_cam_imu(row, 3)});
+  }
+  j["timeshiftCamImuS"] = r.timeshift_cam_imu_s;
+  j["reprojectionRmsPx"] = r.reprojection_rms_px;
+  j["timeshiftResidualRadS"] = r.timeshift_residual_rad_s;
+  j["framesUsed"] = r.frames_used;
+  j["framesRejected"] = r.frames_rejected;
+  j["frames"] = nlohmann::json::array();
+  for (const auto& f : r.frames) {
+    j["frames"].push_back({{"tNs", f.t_capture_ns},
+                           {"tags", f.tags},
+                           {"used", f.used},
+                           {"rmsPx", f.rms_px},
+                           {"reason", f.reason}});
+  }
+  j["coverage"] = {{"good", r.coverage.good},
+                   {"coveredFraction", r.coverage.covered_fraction},
+                   {"tiltedFrames", r.coverage.tilted_frames},
+                   {"messages", r.coverage.messages}};
+  j["warnings"] = r.warnings;
+  j["camchainPath"] =
+      r.camchain_path.empty() ? nlohmann::json(nullptr) : nlohmann::json(r.camchain_path.string());
+  return j.dump();
+}
+
 Result<CalibrationInput> parse_bundle_json(std::string_view text) {
   nlohmann::json j;
   try {

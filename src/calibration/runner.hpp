@@ -96,6 +96,12 @@ Result<CalibrationInput> parse_bundle_json(std::string_view json);
 /// most `max_frames` frames evenly picked by index (stamps stay the real ones); 0 = all.
 Result<CalibrationInput> load_euroc_bundle(const std::filesystem::path& dir, size_t max_frames);
 
+/// The result as the API's JSON (camelCase, as the health snapshot): cameraModel, fx, fy, cx,
+/// cy, width, height, distortionModel, distortion[4], T_cam_imu (4 rows), timeshiftCamImuS,
+/// reprojectionRmsPx, timeshiftResidualRadS, framesUsed, framesRejected, frames[], coverage{},
+/// warnings[], camchainPath.
+std::string result_to_json(const CalibrationResult& result);
+
 /// Strict base64 (RFC 4648, '=' padding, no whitespace, zero pad bits); errors give the offset.
 Result<std::string> base64_decode(std::string_view text);
 

@@ -128,6 +128,16 @@ TEST(Runner, JsonBundleEndToEndWritesCamchainAndReportsProgress) {
   auto chain = parse_camchain(*text, nullptr);
   ASSERT_TRUE(chain) << chain.error().message;
   EXPECT_DOUBLE_EQ(chain->cameras[0].calibration.fx, r->fx);
+  // The API's JSON carries the same numbers.
+  const auto j = nlohmann::json::parse(result_to_json(*r));
+  EXPECT_EQ(j["cameraModel"], "pinhole");
+  EXPECT_DOUBLE_EQ(j["fx"].get<double>(), r->fx);
+  EXPECT_DOUBLE_EQ(j["timeshiftCamImuS"].get<double>(), r->timeshift_cam_imu_s);
+  EXPECT_EQ(j["distortion"].size(), 4U);
+  EXPECT_EQ(j["T_cam_imu"].size(), 4U);
+  EXPECT_EQ(j["framesUsed"].get<int>(), r->frames_used);
+  EXPECT_EQ(j["frames"].size(), 25U);
+  EXPECT_EQ(j["camchainPath"].get<std::string>(), (o.data_dir / "camchain.yaml").string());
   fs::remove_all(o.data_dir);
 }
 
