@@ -165,7 +165,7 @@ Iso3 BoardSweepTrajectory::camera_pose(double t) const {
 sim::Pva BoardSweepTrajectory::pva(double t) const {
   // Body position by central differences of the (smooth, analytic) camera motion.
   constexpr double kH = 1e-3;
-  const auto pos = [&](double tt) { return (cam_pose(tt) * T_cam_body_).translation(); };
+  const auto pos = [&](double tt) -> Vec3 { return (cam_pose(tt) * T_cam_body_).translation(); };
   sim::Pva out;
   out.p = pos(t);
   out.v = (pos(t + kH) - pos(t - kH)) / (2.0 * kH);
