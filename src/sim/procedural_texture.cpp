@@ -138,7 +138,7 @@ Result<MipTexture> MipTexture::create(const cv::Mat& gray8, double m_per_texel_x
   MipTexture t;
   t.m_per_texel_x_ = m_per_texel_x;
   t.m_per_texel_y_ = m_per_texel_y;
-  t.levels_.push_back(gray8.isContinuous() ? gray8.clone() : gray8.clone());
+  t.levels_.push_back(gray8.clone());
   while (t.levels_.back().cols > 1 && t.levels_.back().rows > 1) {
     const cv::Mat& prev = t.levels_.back();
     cv::Mat next;

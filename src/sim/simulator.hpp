@@ -10,6 +10,15 @@
 // Frames. World: gravity-aligned, z up, ground plane z = 0. Body: FLU. Camera: optical (x right,
 // y down, z forward); the default mount looks down with the image top toward the nose, so image
 // +u = body −y and image +v = body −x (DESIGN §6): flying forward moves the ground toward +v.
+//
+// Exposure. A frame is the instantaneous (global-shutter) view at its stamp; with motion blur on,
+// sub-frames are spread over [stamp − exposure/2, stamp + exposure/2], so the truth at the stamp
+// is the blur's centroid. Frame 0's true_flow_px is measured against a virtual frame one period
+// before it (there is no previous frame).
+//
+// File trajectories hold their end poses outside the file's span; the run is shortened so that
+// frames (shifted by timeshift_cam_imu_s) stay inside it at the end; with a negative shift the
+// first frames show the held start pose.
 
 #include <cstdint>
 #include <filesystem>

@@ -86,8 +86,9 @@ struct SineCurve {
   // Peak horizontal speed over `seconds` (sampled finely), to scale amplitudes to a speed.
   [[nodiscard]] double peak_horizontal_speed(double seconds) const {
     double peak = 0.0;
-    for (double t = 0.0; t < seconds; t += 0.002) {
-      peak = std::max(peak, eval(t).v.head<2>().norm());
+    const auto steps = static_cast<int>(seconds / 0.002);
+    for (int i = 0; i < steps; ++i) {
+      peak = std::max(peak, eval(0.002 * i).v.head<2>().norm());
     }
     return peak;
   }
