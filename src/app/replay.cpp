@@ -100,6 +100,8 @@ Result<AteResult> compute_ate(const std::vector<StampedPose>& estimate,
                               const std::vector<StampedPose>& truth, bool with_scale) {
   std::vector<Vec3> e;
   std::vector<Vec3> g;
+  e.reserve(estimate.size());
+  g.reserve(truth.size());
   for (const auto& p : estimate) e.push_back(p.T_world_body.translation());
   for (const auto& p : truth) g.push_back(p.T_world_body.translation());
   auto align = umeyama_align(e, g, with_scale);

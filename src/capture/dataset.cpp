@@ -102,7 +102,8 @@ Result<CameraCalibration> load_euroc_camera_yaml(const std::filesystem::path& pa
         return fail(ErrorCode::kParse, "{}: T_BS.data must have 16 values", path.string());
       Mat4 m;
       for (int r = 0; r < 4; ++r) {
-        for (int c = 0; c < 4; ++c) m(r, c) = t[static_cast<size_t>(r * 4 + c)];
+        for (int c = 0; c < 4; ++c)
+          m(r, c) = t[static_cast<size_t>(r) * 4 + static_cast<size_t>(c)];
       }
       cal.T_body_cam.matrix() = m;
     }

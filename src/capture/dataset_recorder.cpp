@@ -142,11 +142,9 @@ void DatasetRecorder::write_frame(const Frame& f) {
   const fs::path final_path = files_->image_dir / name;
   const fs::path tmp_path =
       files_->image_dir / fmt::format(".{}.tmp.{}", f.t_exposure_ns, png ? "png" : "pgm");
-  std::vector<int> params;
-  if (png)
-    params = {cv::IMWRITE_PNG_COMPRESSION, options_.png_compression};
-  else
-    params = {cv::IMWRITE_PXM_BINARY, 1};
+  const std::vector<int> params =
+      png ? std::vector<int>{cv::IMWRITE_PNG_COMPRESSION, options_.png_compression}
+          : std::vector<int>{cv::IMWRITE_PXM_BINARY, 1};
   bool written = false;
   try {
     written = !f.gray.empty() && cv::imwrite(tmp_path.string(), f.gray, params);

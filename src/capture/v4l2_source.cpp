@@ -1,6 +1,7 @@
 #include "capture/v4l2_source.hpp"
 
 #include <linux/videodev2.h>
+#include <spdlog/spdlog.h>
 
 #include <algorithm>
 #include <cerrno>
@@ -11,8 +12,10 @@
 namespace vn::capture {
 namespace {
 
+// strerror_r (GNU form): strerror is not thread-safe and two cameras may fail at once.
 std::string err_text(int neg_errno) {
-  return std::strerror(-neg_errno);
+  char buf[128];
+  return ::strerror_r(-neg_errno, buf, sizeof buf);
 }
 
 uint32_t fourcc_of(PixelFormat f) {
@@ -36,8 +39,7 @@ PixelFormat pixel_format_of(uint32_t fourcc) {
     case V4L2_PIX_FMT_YUYV:
       return PixelFormat::kYuyv;
     case V4L2_PIX_FMT_MJPEG:
-      return PixelFormat::kMjpeg;
-    case V4L2_PIX_FMT_JPEG:
+    case V4L2_PIX_FMT_JPEG:  // some UVC cameras say JPEG for the same stream
       return PixelFormat::kMjpeg;
     default:
       return PixelFormat::kUnknown;
@@ -390,7 +392,10 @@ void V4l2Source::close() {
   opened_once_ = false;
 }
 
-void V4l2Source::on_lost(const char* /*what*/, int /*error*/) {
+void V4l2Source::on_lost(const char* what, int error) {
+  // ENODEV is an unplug; EIO/ENXIO a driver that gave up. Either way a fresh open is the only
+  // recovery, and the consumer sees a gap in seq.
+  spdlog::warn("{}: camera lost ({}: {}), will reopen", options_.device, what, err_text(error));
   teardown();
   lost_ = true;
   backoff_ms_ = options_.reopen_backoff_initial_ms;
@@ -405,12 +410,14 @@ Result<std::optional<Frame>> V4l2Source::try_reopen(int timeout_ms) {
     if (clock_->now_ns() < next_retry_ns_) return std::optional<Frame>{};
   }
   if (auto s = open_device(); !s) {
+    spdlog::debug("{}: reopen failed: {}", options_.device, s.error().message);
     backoff_ms_ = std::min(backoff_ms_ * 2, options_.reopen_backoff_max_ms);
     next_retry_ns_ = clock_->now_ns() + backoff_ms_ * kNsPerMs;
     return std::optional<Frame>{};
   }
   lost_ = false;
   ++stats_.reopen_count;
+  spdlog::info("{}: camera back: {}", options_.device, format_.description);
   sequencer_.on_reopen();
   return std::optional<Frame>{};
 }
