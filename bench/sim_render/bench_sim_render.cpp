@@ -45,7 +45,7 @@ void BM_RemapBaseline(benchmark::State& state) {
     benchmark::DoNotOptimize(dst.data);
   }
 }
-BENCHMARK(BM_RemapBaseline)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_RemapBaseline)->MeasureProcessCPUTime()->Unit(benchmark::kMillisecond);
 
 // The renderer alone (ray-plane intersection + two trilinear mip lookups per pixel).
 void BM_Render(benchmark::State& state) {
@@ -62,7 +62,8 @@ void BM_Render(benchmark::State& state) {
   }
   state.SetLabel("h=" + std::to_string(height_m) + "m");
 }
-BENCHMARK(BM_Render)->Arg(5)->Arg(15)->Arg(100)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_Render)->Arg(5)->Arg(15)->Arg(100)->MeasureProcessCPUTime()->Unit(
+    benchmark::kMillisecond);
 
 // A whole Simulator::next_frame (render + pixel noise + 8-bit conversion + true flow).
 void BM_NextFrame(benchmark::State& state) {
@@ -80,7 +81,7 @@ void BM_NextFrame(benchmark::State& state) {
     benchmark::DoNotOptimize(f);
   }
 }
-BENCHMARK(BM_NextFrame)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_NextFrame)->MeasureProcessCPUTime()->Unit(benchmark::kMillisecond);
 
 // Records every run's real time so main() can print ratios against the baseline.
 class RatioReporter : public benchmark::ConsoleReporter {
@@ -89,11 +90,16 @@ class RatioReporter : public benchmark::ConsoleReporter {
     ConsoleReporter::ReportRuns(runs);
     for (const Run& r : runs) {
       if (r.run_type == Run::RT_Iteration && r.iterations > 0) {
-        times_ms_[r.benchmark_name()] = r.GetAdjustedRealTime() * multiplier(r.time_unit) * 1e3;
+        const double k = multiplier(r.time_unit) * 1e3;
+        times_ms_[r.benchmark_name()] = {r.GetAdjustedRealTime() * k, r.GetAdjustedCPUTime() * k};
       }
     }
   }
-  [[nodiscard]] const std::map<std::string, double>& times_ms() const { return times_ms_; }
+  struct Times {
+    double real_ms;
+    double cpu_ms;  // all threads of the process
+  };
+  [[nodiscard]] const std::map<std::string, Times>& times_ms() const { return times_ms_; }
 
  private:
   static double multiplier(benchmark::TimeUnit unit) {
@@ -109,7 +115,7 @@ class RatioReporter : public benchmark::ConsoleReporter {
     }
     return 1.0;
   }
-  std::map<std::string, double> times_ms_;
+  std::map<std::string, Times> times_ms_;
 };
 
 }  // namespace
@@ -119,15 +125,20 @@ int main(int argc, char** argv) {
   RatioReporter reporter;
   benchmark::RunSpecifiedBenchmarks(&reporter);
   const auto& t = reporter.times_ms();
-  const auto base = t.find("BM_RemapBaseline");
-  if (base == t.end() || base->second <= 0.0) {
+  const auto base = t.find("BM_RemapBaseline/process_time");
+  if (base == t.end() || base->second.real_ms <= 0.0) {
     std::printf("baseline BM_RemapBaseline did not run; no ratios\n");
   } else {
-    std::printf("\nbaseline: cv::remap 640x480 CV_8U, precomputed maps = %.3f ms\n", base->second);
-    for (const auto& [name, ms] : t) {
+    // Wall time depends on how busy the machine is; process CPU time (all threads) much less,
+    // so both ratios are printed.
+    std::printf(
+        "\nbaseline: cv::remap 640x480 CV_8U with precomputed maps: %.3f ms wall, %.3f ms CPU\n",
+        base->second.real_ms, base->second.cpu_ms);
+    for (const auto& [name, times] : t) {
       if (name == base->first) continue;
-      std::printf("%-24s %8.3f ms/frame  ratio vs baseline %6.1fx\n", name.c_str(), ms,
-                  ms / base->second);
+      std::printf("%-34s %8.3f ms wall (%5.1fx)  %8.3f ms CPU (%5.1fx)\n", name.c_str(),
+                  times.real_ms, times.real_ms / base->second.real_ms, times.cpu_ms,
+                  times.cpu_ms / base->second.cpu_ms);
     }
   }
   benchmark::Shutdown();
