@@ -43,7 +43,7 @@ std::string matrix_rows(const Iso3& t) {
     s += r == 0 ? "[" : "         ";
     for (int c = 0; c < 4; ++c) {
       s += fmt::format("{:.17g}", t.matrix()(r, c));
-      s += (r == 3 && c == 3) ? "]" : ", ";
+      s += (r == 3 && c == 3) ? "]" : (c == 3 ? "," : ", ");
     }
     s += "\n";
   }
