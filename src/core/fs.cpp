@@ -13,7 +13,10 @@ namespace vn {
 
 Status write_file_atomic(const std::filesystem::path& path, std::string_view content) {
   const auto dir = path.has_parent_path() ? path.parent_path() : std::filesystem::path(".");
-  std::string tmpl = (dir / ("." + path.filename().string() + ".tmpXXXXXX")).string();
+  // Appended piecewise: GCC 12 reports a false -Wrestrict on chained operator+ at -O3.
+  std::string name = ".";
+  name.append(path.filename().string()).append(".tmpXXXXXX");
+  std::string tmpl = (dir / name).string();
   const int fd = mkstemp(tmpl.data());
   if (fd < 0) return fail(ErrorCode::kIo, "cannot create temp file in '{}': {}", dir.string(), std::strerror(errno));
   const auto cleanup_fail = [&](const char* what) {
