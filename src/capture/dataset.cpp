@@ -3,7 +3,9 @@
 #include <fmt/format.h>
 #include <yaml-cpp/yaml.h>
 
+#include <cctype>
 #include <charconv>
+#include <cstdio>
 #include <fstream>
 #include <sstream>
 
@@ -35,6 +37,64 @@ std::vector<double> yaml_doubles(const YAML::Node& n) {
 
 std::filesystem::path DatasetLayout::cam_dir(int camera) const {
   return mav0() / fmt::format("cam{}", camera);
+}
+
+Status write_pgm(const std::filesystem::path& path, const cv::Mat& gray) {
+  if (gray.empty() || gray.type() != CV_8UC1) {
+    return fail(ErrorCode::kInvalidArgument, "{}: PGM needs a non-empty CV_8UC1 image",
+                path.string());
+  }
+  std::FILE* f = std::fopen(path.c_str(), "wb");
+  if (f == nullptr) return fail(ErrorCode::kIo, "{}: cannot create", path.string());
+  bool good = std::fprintf(f, "P5\n%d %d\n255\n", gray.cols, gray.rows) > 0;
+  for (int y = 0; good && y < gray.rows; ++y) {
+    good = std::fwrite(gray.ptr<uint8_t>(y), 1, static_cast<size_t>(gray.cols), f) ==
+           static_cast<size_t>(gray.cols);
+  }
+  good = (std::fclose(f) == 0) && good;
+  if (!good) return fail(ErrorCode::kIo, "{}: write failed", path.string());
+  return ok();
+}
+
+Result<cv::Mat> read_pgm(const std::filesystem::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return fail(ErrorCode::kNotFound, "{}: cannot open", path.string());
+  // Header: magic, width, height, maxval as whitespace-separated tokens, '#' to end of line.
+  auto token = [&in]() {
+    std::string t;
+    char c = 0;
+    while (in.get(c)) {
+      if (c == '#') {
+        std::string rest;
+        std::getline(in, rest);
+        continue;
+      }
+      if (std::isspace(static_cast<unsigned char>(c)) != 0) {
+        if (!t.empty()) break;
+        continue;
+      }
+      t += c;
+    }
+    return t;
+  };
+  const std::string magic = token();
+  int64_t w = 0;
+  int64_t h = 0;
+  int64_t maxval = 0;
+  if (magic != "P5" || !parse_i64(token(), w) || !parse_i64(token(), h) ||
+      !parse_i64(token(), maxval)) {
+    return fail(ErrorCode::kParse, "{}: not a binary PGM (P5)", path.string());
+  }
+  if (w <= 0 || h <= 0 || w > 16384 || h > 16384 || maxval != 255) {
+    return fail(ErrorCode::kParse, "{}: unsupported PGM {}x{} maxval {}", path.string(), w, h,
+                maxval);
+  }
+  cv::Mat img(static_cast<int>(h), static_cast<int>(w), CV_8UC1);
+  in.read(reinterpret_cast<char*>(img.data), static_cast<std::streamsize>(w * h));
+  if (in.gcount() != static_cast<std::streamsize>(w * h)) {
+    return fail(ErrorCode::kParse, "{}: truncated PGM", path.string());
+  }
+  return img;
 }
 
 std::vector<std::string> split_csv_line(const std::string& line) {

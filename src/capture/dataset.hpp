@@ -9,6 +9,7 @@
 
 #include <cstdint>
 #include <filesystem>
+#include <opencv2/core/mat.hpp>
 #include <optional>
 #include <string>
 #include <variant>
@@ -71,6 +72,13 @@ std::string euroc_camera_yaml(const CameraCalibration& camera, double rate_hz);
 
 /// Reads a ground-truth CSV (at least t, p xyz, q wxyz; velocity when 11+ columns).
 Result<std::vector<GroundTruthSample>> load_groundtruth_csv(const std::filesystem::path& path);
+
+/// Writes an 8-bit gray image as binary PGM (P5). Done by hand, not through OpenCV's imgcodecs,
+/// whose first use initialises GDAL (a lock-order inversion under ThreadSanitizer).
+Status write_pgm(const std::filesystem::path& path, const cv::Mat& gray);
+
+/// Reads a binary 8-bit PGM (P5, maxval 255, '#' comments allowed in the header).
+Result<cv::Mat> read_pgm(const std::filesystem::path& path);
 
 /// Splits one CSV line on commas, trimming blanks and a trailing '\r'.
 std::vector<std::string> split_csv_line(const std::string& line);

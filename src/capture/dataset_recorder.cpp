@@ -142,18 +142,22 @@ void DatasetRecorder::write_frame(const Frame& f) {
   const fs::path final_path = files_->image_dir / name;
   const fs::path tmp_path =
       files_->image_dir / fmt::format(".{}.tmp.{}", f.t_exposure_ns, png ? "png" : "pgm");
-  const std::vector<int> params =
-      png ? std::vector<int>{cv::IMWRITE_PNG_COMPRESSION, options_.png_compression}
-          : std::vector<int>{cv::IMWRITE_PXM_BINARY, 1};
-  bool written = false;
-  try {
-    written = !f.gray.empty() && cv::imwrite(tmp_path.string(), f.gray, params);
-  } catch (const cv::Exception& e) {
-    note_error(fmt::format("recorder: cannot write '{}': {}", tmp_path.string(), e.what()));
-    return;
-  }
-  if (!written) {
-    note_error(fmt::format("recorder: cannot write '{}'", tmp_path.string()));
+  if (png) {
+    bool written = false;
+    try {
+      written =
+          !f.gray.empty() && cv::imwrite(tmp_path.string(), f.gray,
+                                         {cv::IMWRITE_PNG_COMPRESSION, options_.png_compression});
+    } catch (const cv::Exception& e) {
+      note_error(fmt::format("recorder: cannot write '{}': {}", tmp_path.string(), e.what()));
+      return;
+    }
+    if (!written) {
+      note_error(fmt::format("recorder: cannot write '{}'", tmp_path.string()));
+      return;
+    }
+  } else if (auto s = write_pgm(tmp_path, f.gray); !s) {
+    note_error("recorder: " + s.error().message);
     return;
   }
   std::error_code ec;

@@ -224,11 +224,7 @@ Status DatasetSource::open() {
   if (calibration_) {
     format_.width = calibration_->width;
     format_.height = calibration_->height;
-  } else if (!cam_.empty()) {
-    const cv::Mat first_img = cv::imread(cam_.front().file, cv::IMREAD_GRAYSCALE);
-    format_.width = first_img.cols;
-    format_.height = first_img.rows;
-  }
+  }  // else width/height stay 0 until the first frame decodes (next_event sets them)
   format_.description = fmt::format(
       "{}: {} frames ({:.3g} Hz), {} IMU, {} range, {} telemetry{}", options_.dir.string(),
       info_.frames, format_.fps, info_.imu_samples, info_.range_readings, info_.telemetry_samples,
@@ -285,7 +281,11 @@ Result<std::optional<DatasetEvent>> DatasetSource::next_event() {
     cv::Mat img;
     try {
       std::error_code ec;
-      if (fs::is_regular_file(row.file, ec)) img = cv::imread(row.file, cv::IMREAD_GRAYSCALE);
+      if (fs::path(row.file).extension() == ".pgm") {
+        if (auto p = read_pgm(row.file)) img = std::move(*p);
+      } else if (fs::is_regular_file(row.file, ec)) {
+        img = cv::imread(row.file, cv::IMREAD_GRAYSCALE);
+      }
     } catch (const cv::Exception&) {
       img.release();
     }

@@ -1,4 +1,7 @@
 // Dataset source and recorder: round trip, EuRoC parsing, time-ordered merge, pacing, drops.
+// Built twice: VN_DATASET_TESTS_IMGCODECS=0 (THREADED, also run under TSan) holds the tests that
+// never touch OpenCV imgcodecs, whose first use initialises GDAL with a lock-order inversion
+// TSan reports; =1 holds the PNG tests.
 #include <gtest/gtest.h>
 
 #include <fstream>
@@ -13,7 +16,7 @@ namespace {
 
 namespace fs = std::filesystem;
 
-fs::path fresh_dir(const std::string& name) {
+[[maybe_unused]] fs::path fresh_dir(const std::string& name) {
   const fs::path d =
       fs::temp_directory_path() / fmt::format("vn_capture_{}_{}_{}", name, ::getpid(),
                                               ::testing::UnitTest::GetInstance()->random_seed());
@@ -22,7 +25,7 @@ fs::path fresh_dir(const std::string& name) {
   return d;
 }
 
-cv::Mat pattern(int w, int h, int salt) {
+[[maybe_unused]] cv::Mat pattern(int w, int h, int salt) {
   cv::Mat m(h, w, CV_8UC1);
   for (int y = 0; y < h; ++y) {
     for (int x = 0; x < w; ++x)
@@ -31,7 +34,7 @@ cv::Mat pattern(int w, int h, int salt) {
   return m;
 }
 
-void write_text(const fs::path& p, const std::string& text) {
+[[maybe_unused]] void write_text(const fs::path& p, const std::string& text) {
   fs::create_directories(p.parent_path());
   std::ofstream(p) << text;
 }
@@ -47,7 +50,7 @@ struct Recorded {
   std::vector<TelemetrySample> telemetry;
 };
 
-Recorded make_streams(int n_frames) {
+[[maybe_unused]] Recorded make_streams(int n_frames) {
   Recorded r;
   for (int i = 0; i < n_frames; ++i) {
     Frame f;
@@ -75,7 +78,7 @@ Recorded make_streams(int n_frames) {
   return r;
 }
 
-void record(const Recorded& r, const RecorderOptions& o) {
+[[maybe_unused]] void record(const Recorded& r, const RecorderOptions& o) {
   auto rec = DatasetRecorder::start(o);
   ASSERT_TRUE(rec) << rec.error().describe();
   for (const auto& m : r.imu) ASSERT_TRUE((*rec)->add_imu(m));
@@ -90,7 +93,7 @@ void record(const Recorded& r, const RecorderOptions& o) {
   EXPECT_EQ(s.write_errors, 0u);
 }
 
-void expect_round_trip(RecordImageFormat format) {
+[[maybe_unused]] void expect_round_trip(RecordImageFormat format) {
   const fs::path dir = fresh_dir(format == RecordImageFormat::kPng ? "rt_png" : "rt_pgm");
   const Recorded in = make_streams(12);
   RecorderOptions o;
@@ -173,13 +176,17 @@ void expect_round_trip(RecordImageFormat format) {
   fs::remove_all(dir);
 }
 
+#if VN_DATASET_TESTS_IMGCODECS
 TEST(DatasetRoundTrip, PngFramesTimestampsImuRangeTelemetry) {
   expect_round_trip(RecordImageFormat::kPng);
 }
+#else
 TEST(DatasetRoundTrip, RawPgmFrames) {
   expect_round_trip(RecordImageFormat::kPgm);
 }
+#endif
 
+#if !VN_DATASET_TESTS_IMGCODECS
 TEST(DatasetRecorder, FullQueueDropsFramesWithoutBlockingTheProducer) {
   const fs::path dir = fresh_dir("drops");
   std::promise<void> entered;
@@ -256,6 +263,9 @@ TEST(DatasetRecorder, ConcurrentProducersAllLand) {
   fs::remove_all(dir);
 }
 
+#endif
+
+#if VN_DATASET_TESTS_IMGCODECS
 // A folder written the way EuRoC ships it (not by our recorder).
 TEST(DatasetSource, ReadsAnEurocFolderWithGapsBadRowsAndMissingImages) {
   const fs::path dir = fresh_dir("euroc");
@@ -344,6 +354,7 @@ TEST(DatasetSource, ReadsAnEurocFolderWithGapsBadRowsAndMissingImages) {
   fs::remove_all(dir);
 }
 
+#else
 TEST(DatasetSource, BadInputsAreErrorsThatNameTheFile) {
   const fs::path dir = fresh_dir("bad");
   DatasetSource none(DatasetSourceOptions{dir});
@@ -389,6 +400,26 @@ TEST(DatasetSource, RealtimePlaybackSleepsTheRecordedSpacingOverSpeed) {
   EXPECT_EQ(slept, 4 * kFramePeriod / 2);
   fs::remove_all(dir);
 }
+
+TEST(Pgm, WriteReadRoundTripAndRejectsBadFiles) {
+  const fs::path dir = fresh_dir("pgm");
+  const cv::Mat img = pattern(33, 17, 4);
+  ASSERT_TRUE(write_pgm(dir / "a.pgm", img));
+  auto back = read_pgm(dir / "a.pgm");
+  ASSERT_TRUE(back) << back.error().describe();
+  EXPECT_EQ(cv::countNonZero(*back != img), 0);
+  write_text(dir / "c.pgm", std::string("P5\n# a comment\n2 2\n255\n") + "abcd");
+  auto commented = read_pgm(dir / "c.pgm");
+  ASSERT_TRUE(commented);
+  EXPECT_EQ(commented->at<uint8_t>(1, 1), 'd');
+  write_text(dir / "t.pgm", "P5\n4 4\n255\nab");
+  EXPECT_FALSE(read_pgm(dir / "t.pgm"));  // truncated
+  write_text(dir / "p2.pgm", "P2\n1 1\n255\n7\n");
+  EXPECT_FALSE(read_pgm(dir / "p2.pgm"));  // ASCII PGM not supported
+  EXPECT_FALSE(write_pgm(dir / "x.pgm", cv::Mat(2, 2, CV_8UC3)));
+  fs::remove_all(dir);
+}
+#endif
 
 }  // namespace
 }  // namespace vn::capture
