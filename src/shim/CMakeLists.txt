@@ -7,3 +7,8 @@ set_target_properties(vn_engine_sdk PROPERTIES OUTPUT_NAME vision-nav-engine-sdk
 install(TARGETS vn_engine_sdk ARCHIVE DESTINATION lib)
 install(FILES ipc.hpp channel.hpp frame_ring.hpp engine_sdk.hpp DESTINATION include/vision-nav/shim)
 install(FILES ${CMAKE_SOURCE_DIR}/src/core/result.hpp DESTINATION include/vision-nav/core)
+
+# The service side: engine registry, spawning and supervision.
+vn_module(shim
+  SOURCES engine.cpp
+  DEPS vn_engine_sdk vn_core)
