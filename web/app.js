@@ -1,5 +1,6 @@
 // The operator's dashboard (DESIGN §11): reads /api/v1/health and the /api/v1/events stream,
-// switches mode, uploads a camchain. No dependencies, no build step; served as static files.
+// switches mode, uploads a camchain. No dependencies, no build step: the service serves this
+// folder (web/) as HttpApiOptions::web_root.
 'use strict';
 (() => {
   const $ = (id) => document.getElementById(id);
@@ -92,7 +93,8 @@
     if (h.cameraImuSyncOffsetMs !== null && Math.abs(h.cameraImuSyncOffsetMs) > SYNC_RED_MS) {
       return `Camera–IMU sync ${h.cameraImuSyncOffsetMs.toFixed(1)} ms is worse than ${SYNC_RED_MS} ms`;
     }
-    if (h.mode !== 'off' && h.flowScaleSource === null) return 'No scale source for the flow';
+    const flowMode = h.mode === 'optical_flow' || h.mode === 'optical_flow_degraded' || h.mode === 'hybrid_of_plus_vio';
+    if (flowMode && h.flowScaleSource == null) return 'No scale source for the flow';
     if (h.estimatorFeatureCount !== null && h.estimatorFeatureCount < FEATURE_FLOOR) {
       return `Only ${h.estimatorFeatureCount} features tracked (need ${FEATURE_FLOOR})`;
     }
@@ -161,7 +163,9 @@
       if (!modes.includes(selectedMode)) selectedMode = h.mode;
       $('mode-list').replaceChildren(...modes.map((m) => {
         const li = document.createElement('li');
-        li.innerHTML = `<label><input type="radio" name="mode" value="${m}"> ${m}</label>`;
+        li.innerHTML = '<label><input type="radio" name="mode"> <span></span></label>';
+        li.querySelector('input').value = m;
+        li.querySelector('span').textContent = m;
         if (m === h.suggestedMode) li.firstChild.insertAdjacentHTML('beforeend', '<span class="suggested-tag">suggested</span>');
         li.querySelector('input').checked = m === selectedMode;
         li.querySelector('input').addEventListener('change', () => { selectedMode = m; updateSwitch(); renderParams(); });
