@@ -203,6 +203,16 @@ test('stopping the rangefinder blocks pre-arm', async () => {
   await until(() => document.getElementById('armable').textContent === 'ARMABLE');
 });
 
+test('the pill follows the companion state', async () => {
+  await fx.cmd('set estimator degraded');
+  await until(() => document.getElementById('pill').textContent === 'CRITICAL');
+  assert.equal(await page.getAttribute('#pill', 'class'), 'pill pill-bad');
+  assert.equal(await textOf('#e-state'), 'degraded');
+  await fx.cmd('set estimator converged');
+  await until(() => document.getElementById('pill').textContent === 'ACTIVE');
+  assert.equal(await page.getAttribute('#pill', 'class'), 'pill pill-ok');
+});
+
 test('fallback banner shows the first matching reason', async () => {
   const banner = () => textOf('#fallback');
   await fx.cmd('set sync_ms 45');
