@@ -26,9 +26,13 @@
   function setConnected(on) {
     connected = on;
     $('disconnected').hidden = on;
+    // Values shown while away are stale: grey them out and never leave "ARMABLE" standing.
+    document.body.classList.toggle('offline', !on);
     if (!on) {
       $('pill').className = 'pill pill-unknown';
       $('pill').textContent = 'NO LINK';
+      $('armable').className = 'tag';
+      $('armable').textContent = 'NO LINK';
     }
   }
   function lost() {
@@ -283,9 +287,11 @@
     const y = (v) => H - pad - ((v - lo) / (hi - lo)) * (H - 2 * pad);
     g.fillStyle = '#888';
     g.font = '10px sans-serif';
-    g.fillText(hi.toFixed(s.digits), 2, 10);
-    g.fillText(lo.toFixed(s.digits), 2, H - 3);
-    g.fillText('-60 s', W - 30, H - 3);
+    g.fillText('-60 s', 2, H - 3);
+    g.textAlign = 'right';
+    g.fillText(hi.toFixed(s.digits), W - 2, 10);
+    g.fillText(lo.toFixed(s.digits), W - 2, H - 3);
+    g.textAlign = 'left';
     g.strokeStyle = '#2563eb';
     g.lineWidth = 1.5;
     g.beginPath();

@@ -300,6 +300,8 @@ test('the service going away shows disconnected, and the page recovers when it r
   await until(() => !document.getElementById('disconnected').hidden);
   assert.equal(await textOf('#disconnected'), 'Disconnected from the service — retrying…');
   assert.equal(await textOf('#pill'), 'NO LINK');
+  assert.equal(await textOf('#armable'), 'NO LINK'); // a stale "ARMABLE" must not stay up
+  assert.equal(await page.getAttribute('body', 'class'), 'offline');
   await page.screenshot({ path: path.join(artifactsDir(), 'disconnected.png'), fullPage: true });
   // A switch while away says so instead of failing silently.
   await page.check('#mode-list input[value="off"]');
@@ -308,6 +310,8 @@ test('the service going away shows disconnected, and the page recovers when it r
   await until(() => document.getElementById('mode-msg').textContent.includes('not reachable'));
   await fx.cmd('start');
   await until(() => document.getElementById('disconnected').hidden && document.getElementById('pill').textContent === 'ACTIVE');
+  assert.equal(await page.getAttribute('body', 'class'), '');
+  await until(() => document.getElementById('armable').textContent === 'ARMABLE');
   // Live again: the stream delivers fresh snapshots (the chart keeps growing).
   const n0 = Number(await page.getAttribute('#c-quality', 'data-points'));
   await until((n) => Number(document.getElementById('c-quality').dataset.points) > n + 2, n0);
