@@ -10,5 +10,5 @@ install(FILES ${CMAKE_SOURCE_DIR}/src/core/result.hpp DESTINATION include/vision
 
 # The service side: engine registry, spawning and supervision.
 vn_module(shim
-  SOURCES engine.cpp
-  DEPS vn_engine_sdk vn_core)
+  SOURCES engine.cpp vio_estimator.cpp
+  DEPS vn_engine_sdk vn_core vn_estimators)

@@ -281,15 +281,16 @@ void EngineSupervisor::tick() {
     if (!s) fail_engine(s.error().message);
     return;
   }
-  if (pid_ > 0) {
+  // True (and the engine failed) when the child has exited.
+  auto exited = [this] {
     int status = 0;
-    if (::waitpid(pid_, &status, WNOHANG) == pid_) {
-      pid_ = -1;
-      fail_engine(describe_status(status));
-      return;
-    }
-  }
+    if (pid_ <= 0 || ::waitpid(pid_, &status, WNOHANG) != pid_) return false;
+    pid_ = -1;
+    fail_engine(describe_status(status));
+    return true;
+  };
   if (state_ == EngineState::kHandshaking) {
+    if (exited()) return;
     if (!channel_) {
       auto a = listener_->accept(0);
       if (!a) {
@@ -332,12 +333,13 @@ void EngineSupervisor::tick() {
     return;
   }
   // Running: drain what arrived, bounded so a flooding engine cannot hold the tick.
+  std::string channel_error;
   for (int i = 0; i < 4096; ++i) {
     auto m = channel_->receive(0);
     if (!m) {
       if (m.error().code == ErrorCode::kIo || m.error().code == ErrorCode::kOutOfRange) {
-        fail_engine("channel: " + m.error().message);
-        return;
+        channel_error = "channel: " + m.error().message;
+        break;
       }
       event("warn",
             fmt::format("engine {}: bad message dropped: {}", entry_.id, m.error().message));
@@ -345,6 +347,12 @@ void EngineSupervisor::tick() {
     }
     if (!*m) break;
     handle(std::move(**m));
+  }
+  // Checked after draining so poses an engine sent just before exiting are not lost.
+  if (exited()) return;
+  if (!channel_error.empty()) {
+    fail_engine(channel_error);
+    return;
   }
   if (now - last_heard_ns_ > options_.alive_timeout_ns) {
     fail_engine(fmt::format("silent for {} ms", (now - last_heard_ns_) / kNsPerMs));
