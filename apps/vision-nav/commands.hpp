@@ -15,5 +15,9 @@ struct Command {
 
 Command add_check_config(CLI::App& root);
 Command add_sim(CLI::App& root);
+Command add_fc_setup(CLI::App& root);
+Command add_calibrate(CLI::App& root);
+Command add_detect(CLI::App& root);
+Command add_replay(CLI::App& root);
 
 }  // namespace vn::cli
