@@ -396,7 +396,7 @@ std::string format_replay(const ReplayReport& r) {
       }
     }
   }
-  for (const std::string& w : r.warnings) s += "  WARNING: " + w + "\n";
+  for (const std::string& w : r.warnings) s += fmt::format("  WARNING: {}\n", w);
   return s;
 }
 
@@ -614,8 +614,8 @@ std::string replay_svg(const ReplayReport& r) {
     }
     const std::string rms =
         r.velocity_rms_m_s ? fmt::format(" (RMS error {:.3f} m/s)", *r.velocity_rms_m_s) : "";
-    body += panel(70, 60, 800, 230, "forward velocity, body FRD x" + rms, "t [s]", "vx [m/s]",
-                  {gx, ex}, false);
+    body += panel(70, 60, 800, 230, fmt::format("forward velocity, body FRD x{}", rms), "t [s]",
+                  "vx [m/s]", {gx, ex}, false);
     body += panel(70, 360, 800, 230, "right velocity, body FRD y (gaps: invalid flow)", "t [s]",
                   "vy [m/s]", {gy, ey}, false);
   }

@@ -64,7 +64,7 @@ DatasetSource::DatasetSource(DatasetSourceOptions options, const Clock* clock, S
       sleeper_(sleeper ? std::move(sleeper) : Sleeper(default_sleep)) {}
 
 std::string DatasetSource::name() const {
-  return "dataset:" + options_.dir.string();
+  return fmt::format("dataset:{}", options_.dir.string());
 }
 
 void DatasetSource::close() {

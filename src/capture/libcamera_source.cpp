@@ -226,8 +226,8 @@ LibcameraSource::~LibcameraSource() {
 }
 
 std::string LibcameraSource::name() const {
-  return "libcamera:" +
-         (impl_->options.camera.empty() ? std::string("first") : impl_->options.camera);
+  return fmt::format("libcamera:{}",
+                     impl_->options.camera.empty() ? std::string("first") : impl_->options.camera);
 }
 
 NegotiatedFormat LibcameraSource::format() const {

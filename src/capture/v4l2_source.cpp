@@ -202,7 +202,10 @@ Status V4l2Source::negotiate() {
   }
   if (chosen == 0) {
     std::string list;
-    for (uint32_t cc : offered) list += (list.empty() ? "" : ",") + fourcc_to_string(cc);
+    for (uint32_t cc : offered) {
+      if (!list.empty()) list += ',';
+      list += fourcc_to_string(cc);
+    }
     return fail(ErrorCode::kUnavailable, "{}: offers [{}], none of GREY/YUYV/MJPEG requested", dev,
                 list);
   }

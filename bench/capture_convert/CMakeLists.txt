@@ -1,0 +1,1 @@
+vn_bench(bench_capture_convert SOURCES bench_capture_convert.cpp DEPS vn_capture opencv_imgproc opencv_imgcodecs)
