@@ -6,6 +6,8 @@ add_executable(vision-nav
   cmd_calibrate.cpp
   cmd_detect.cpp
   cmd_replay.cpp
+  cmd_run.cpp
+  cmd_serve_sim.cpp
 )
 target_link_libraries(vision-nav PRIVATE vn_app vn_mavlink vn_calibration vn_autodetect vn_estimators vn_sim vn_core
   CLI11::CLI11 vn_options)

@@ -15,6 +15,8 @@ struct Command {
 
 Command add_check_config(CLI::App& root);
 Command add_sim(CLI::App& root);
+Command add_run(CLI::App& root);
+Command add_serve_sim(CLI::App& root);
 Command add_fc_setup(CLI::App& root);
 Command add_calibrate(CLI::App& root);
 Command add_detect(CLI::App& root);

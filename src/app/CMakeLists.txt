@@ -4,4 +4,8 @@ vn_module(app
     event_bus.cpp
     http_api.cpp
     replay.cpp
-  DEPS vn_core vn_capture vn_estimators vn_sim vn_health vn_httplib nlohmann_json::nlohmann_json Threads::Threads)
+    signals.cpp
+    service.cpp
+    sim_service.cpp
+  DEPS vn_core vn_capture vn_capture_sim vn_estimators vn_sim vn_health vn_httplib
+       vn_mavlink vn_imu vn_rangefinder vn_scale vn_autodetect vn_calibration PkgConfig::SYSTEMD nlohmann_json::nlohmann_json Threads::Threads)

@@ -1,6 +1,7 @@
 vn_test(test_cli SOURCES test_cli.cpp DEPS vn_core nlohmann_json::nlohmann_json)
 target_compile_definitions(test_cli PRIVATE VN_CLI_PATH="$<TARGET_FILE:vision-nav>")
 add_dependencies(test_cli vision-nav)
+vn_test(test_service THREADED SOURCES test_service.cpp DEPS vn_app vn_calibration vn_mavlink vn_httplib nlohmann_json::nlohmann_json)
 vn_test(test_cli_tools SOURCES test_cli_tools.cpp DEPS vn_core vn_mavlink nlohmann_json::nlohmann_json)
 target_compile_definitions(test_cli_tools PRIVATE VN_CLI_PATH="$<TARGET_FILE:vision-nav>")
 add_dependencies(test_cli_tools vision-nav)

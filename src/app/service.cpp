@@ -1,0 +1,891 @@
+#include "app/service.hpp"
+
+#include <systemd/sd-daemon.h>
+
+#include <algorithm>
+#include <chrono>
+#include <csignal>
+#include <cstdlib>
+
+#include "app/signals.hpp"
+#include "autodetect/auto_flip.hpp"
+#include "autodetect/detect.hpp"
+#include "calibration/camchain.hpp"
+#include "calibration/runner.hpp"
+#include "capture/v4l2_source.hpp"
+#include "core/fs.hpp"
+#include "estimators/registry.hpp"
+#include "hal/fc_clock.hpp"
+#include "health/prearm.hpp"
+#include "imu/mavlink_imu.hpp"
+#include "mavlink/link.hpp"
+#include "mavlink/router.hpp"
+#include "scale/mavlink_ladder.hpp"
+
+namespace vn::app {
+namespace {
+
+mavlink::Firmware to_mavlink(Firmware f) {
+  switch (f) {
+    case Firmware::kArdupilot:
+      return mavlink::Firmware::kArduPilot;
+    case Firmware::kPx4:
+      return mavlink::Firmware::kPx4;
+    case Firmware::kInav:
+      return mavlink::Firmware::kInav;
+  }
+  return mavlink::Firmware::kArduPilot;
+}
+
+std::string mav_state_name(uint8_t s) {
+  switch (s) {
+    case mavlink::MAV_STATE_ACTIVE:
+      return "active";
+    case mavlink::MAV_STATE_CRITICAL:
+      return "critical";
+    case mavlink::MAV_STATE_FLIGHT_TERMINATION:
+      return "terminating";
+    default:
+      return "standby";
+  }
+}
+
+// Placeholder intrinsics for the configured image size: ~77° HFOV, flagged as placeholder so
+// VIO refuses it and the snapshot says cameraIntrinsicsLoaded = false.
+CameraCalibration placeholder_for(const Config& c) {
+  CameraCalibration cal;
+  cal.width = c.camera.width;
+  cal.height = c.camera.height;
+  cal.fx = cal.fy = 0.625 * c.camera.width;
+  cal.cx = (c.camera.width - 1) / 2.0;
+  cal.cy = (c.camera.height - 1) / 2.0;
+  Mat3 r = R_body_cam_downward();
+  cal.T_body_cam = Iso3::Identity();
+  cal.T_body_cam.linear() = r;
+  cal.placeholder = true;
+  return cal;
+}
+
+// Real hardware: the configured (or first detected) V4L2 camera; IMU from the FC telemetry.
+// Companion-side rangefinder drivers are not wired here yet (see the issue 7 report).
+Result<ServiceSources> hardware_sources(const Config& c) {
+  ServiceSources s;
+  autodetect::DetectOptions d;
+  d.mavlink_url = c.mavlink.url;
+  d.probe_uart = false;  // listening on UARTs takes time and may disturb other devices
+  auto report = autodetect::detect(d);
+  std::string device = c.camera.device;
+  if (report) {
+    s.detected_camera_count = static_cast<int>(report->cameras.size());
+    if (!report->rangefinders.empty()) {
+      s.detected_rangefinder = std::string(to_string(report->rangefinders.front().driver));
+    }
+    s.suggested_mode = report->suggested_mode;
+    s.suggested_mode_reason = report->suggested_mode_reason;
+    if (device == "auto" && !report->cameras.empty()) device = report->cameras.front().device;
+  }
+  if (device == "auto") return fail(ErrorCode::kNotFound, "camera.device: auto found no camera");
+  capture::V4l2Options vo;
+  vo.device = device;
+  vo.width = c.camera.width;
+  vo.height = c.camera.height;
+  vo.fps = c.camera.fps;
+  s.camera = std::make_unique<capture::V4l2Source>(vo);
+  s.imu_source_name = "mavlink_raw_imu";
+  return s;
+}
+
+double mean(const std::deque<double>& v) {
+  if (v.empty()) return 0.0;
+  double sum = 0.0;
+  for (double x : v) sum += x;
+  return sum / static_cast<double>(v.size());
+}
+
+// Rate [Hz] of the stamps in `times` over the last `window_ns` before now.
+std::optional<double> rate_hz(const std::deque<int64_t>& times, int64_t now_ns, int64_t window_ns) {
+  int64_t n = 0;
+  int64_t oldest = now_ns;
+  for (auto it = times.rbegin(); it != times.rend() && now_ns - *it <= window_ns; ++it) {
+    ++n;
+    oldest = *it;
+  }
+  if (n < 2) return n == 0 ? std::optional<double>(0.0) : std::nullopt;
+  const int64_t newest = times.back();
+  if (newest <= oldest) return std::nullopt;
+  return static_cast<double>(n - 1) / ns_to_s(newest - oldest);
+}
+
+}  // namespace
+
+struct Service::Impl {
+  Impl(ServiceOptions o, const Clock& c, Service& s) : opt(std::move(o)), clock(c), self(s) {}
+
+  ServiceOptions opt;
+  const Clock& clock;
+  Service& self;
+  ConfigStore store;
+  std::filesystem::path data_dir;
+  ServiceSources src;
+  std::unique_ptr<mavlink::Link> link;
+  std::unique_ptr<mavlink::Router> router;
+  hal::FixedFcClockMap fc_clock;
+  std::unique_ptr<imu::MavlinkRawImuSource> fc_imu;
+  scale::MavlinkLadder ladder;  // guarded by state_mutex
+  std::unique_ptr<HttpApi> http;
+  std::vector<int> subscriptions;
+  bool started{false};
+  std::atomic<bool> stopping{false};
+  int64_t start_ns{0};
+
+  // Calibration in use.
+  mutable std::mutex cal_mutex;
+  CameraCalibration cal;
+
+  // Estimator: owned by the estimator thread; replacements wait in next_est.
+  std::mutex swap_mutex;
+  std::unique_ptr<estimators::Estimator> next_est;
+  Mode next_mode{Mode::kOff};
+  std::unique_ptr<estimators::Estimator> est;
+  std::atomic<Mode> running_mode{Mode::kOff};
+  std::atomic<Mode> requested_mode{Mode::kOff};
+  std::atomic<int> est_state{static_cast<int>(EstimatorState::kOff)};
+
+  // Newest-frame slot between capture and estimator.
+  std::mutex frame_mutex;
+  std::condition_variable frame_cv;
+  std::optional<Frame> pending_frame;
+
+  // IMU samples in time order, pushed by capture (simulator) or the link thread (FC telemetry).
+  std::mutex imu_mutex;
+  std::deque<ImuSample> imu_queue;
+
+  // Live state for the health publisher.
+  mutable std::mutex state_mutex;
+  std::optional<EstimatorOutput> last_output;
+  std::optional<int64_t> last_output_ns;
+  std::deque<int64_t> flow_output_ns;
+  std::deque<int64_t> imu_sample_ns;
+  std::optional<int64_t> last_valid_range_ns;
+  std::optional<int64_t> last_frame_ns;
+  int64_t bad_since_ns{-1};
+  std::deque<double> lat_est_ms, lat_link_ms;
+  PipelineStats stats;
+  health::HealthSnapshot snapshot;
+
+  // Calibration worker.
+  std::mutex calib_mutex;
+  std::thread calib_thread;
+  std::atomic<bool> calib_busy{false};
+  int calib_jobs{0};
+
+  std::thread capture_thread, estimator_thread, health_thread;
+
+  Status start();
+  void stop();
+  Status build_and_queue(const Config& config, Mode mode);
+  std::vector<std::string> available_modes(const Config& c) const;
+  Status mode_possible(const Config& c, Mode m) const;
+  void capture_loop();
+  void estimator_loop();
+  void health_loop();
+  health::HealthSnapshot build_snapshot(int64_t now_ns) const;
+  nlohmann::json health_json() const;
+  Status apply_calibration(const CameraCalibration& c);
+  void bus_log(const std::string& level, const std::string& msg);
+  void push_imu(const ImuSample& s) {
+    std::lock_guard lock(imu_mutex);
+    if (!imu_queue.empty() && s.t_sample_ns <= imu_queue.back().t_sample_ns) return;
+    imu_queue.push_back(s);
+    while (imu_queue.size() > 8192) imu_queue.pop_front();
+  }
+};
+
+Status Service::Impl::mode_possible(const Config& c, Mode m) const {
+  const auto& reg = estimators::builtin_registry();
+  const auto id = estimators::estimator_id_for_mode(m);
+  if (!reg.available(id)) {
+    auto why = reg.create(id, estimators::EstimatorParams{c, CameraCalibration{}, std::nullopt});
+    return fail(ErrorCode::kUnavailable, "mode {}: {}", to_string(m),
+                why ? std::string("estimator unavailable") : why.error().message);
+  }
+  Config candidate = c;
+  candidate.mode = m;
+  const auto issues = validate(candidate);
+  if (!issues.empty()) {
+    return fail(ErrorCode::kInvalidArgument, "mode {}: {}: {}", to_string(m), issues.front().field,
+                issues.front().message);
+  }
+  if (m == Mode::kOff) return ok();
+  if (!src.camera) return fail(ErrorCode::kUnavailable, "mode {}: no camera", to_string(m));
+  const bool imu = static_cast<bool>(src.imu_pull) || static_cast<bool>(link);
+  if (m == Mode::kOpticalFlow && !src.rangefinder &&
+      c.rangefinder.topology == RangefinderTopology::kNone) {
+    return fail(ErrorCode::kUnavailable, "mode optical_flow: no rangefinder");
+  }
+  if (is_vio_mode(m) && !imu) return fail(ErrorCode::kUnavailable, "mode {}: no IMU", to_string(m));
+  if (m == Mode::kHybridOfPlusVio && !c.secondary_camera) {
+    return fail(ErrorCode::kUnavailable, "mode hybrid_of_plus_vio: no secondary camera");
+  }
+  return ok();
+}
+
+std::vector<std::string> Service::Impl::available_modes(const Config& c) const {
+  std::vector<std::string> out;
+  for (Mode m : all_modes()) {
+    if (mode_possible(c, m)) out.emplace_back(to_string(m));
+  }
+  return out;
+}
+
+Status Service::Impl::build_and_queue(const Config& config, Mode mode) {
+  estimators::EstimatorParams p;
+  p.config = config;
+  p.config.mode = mode;
+  {
+    std::lock_guard lock(cal_mutex);
+    p.camera = cal;
+  }
+  auto made = estimators::create_for_mode(p);
+  if (!made) return tl::unexpected(made.error());
+  std::lock_guard lock(swap_mutex);
+  next_est = std::move(*made);
+  next_mode = mode;
+  return ok();
+}
+
+Status Service::Impl::apply_calibration(const CameraCalibration& c) {
+  {
+    std::lock_guard lock(cal_mutex);
+    cal = c;
+  }
+  // The new timeshift and intrinsics reach the estimator (and its time aligner) by rebuilding it.
+  return build_and_queue(*store.current(), running_mode.load());
+}
+
+Status Service::Impl::start() {
+  // 0. config
+  if (!opt.config_path.empty()) {
+    auto loaded = load_config_file(opt.config_path);
+    if (!loaded) return tl::unexpected(loaded.error());
+    (void)store.replace(*loaded);
+  } else if (opt.config) {
+    if (auto r = store.replace(*opt.config); !r) return r;
+  }
+  const auto config = store.current();
+  data_dir = opt.data_dir ? *opt.data_dir : std::filesystem::path(config->data_dir);
+  std::error_code ec;
+  std::filesystem::create_directories(data_dir, ec);
+  if (ec) return fail(ErrorCode::kIo, "data dir {}: {}", data_dir.string(), ec.message());
+  start_ns = clock.now_ns();
+
+  // 1. profile gate
+  if (!opt.skip_profile_gate) {
+    auto profile = autodetect::detect_profile(
+        hal::DeviceTree{"/"}, [](const char* n) -> std::optional<std::string> {
+          const char* v = std::getenv(n);
+          return v ? std::optional<std::string>(v) : std::nullopt;
+        });
+    if (auto r = autodetect::profile_allows_service(profile); !r) return r;
+  }
+
+  // 2. autodetect (the sources factory runs it for real hardware) and auto-flip (below, live)
+  auto made = opt.sources ? opt.sources(*config) : hardware_sources(*config);
+  if (!made) return tl::unexpected(made.error());
+  src = std::move(*made);
+  if (!src.camera) return fail(ErrorCode::kInvalidArgument, "sources: no camera");
+
+  // 3. MAVLink link and router (heartbeats, TIMESYNC = 4. clock alignment)
+  auto url = mavlink::parse_link_url(config->mavlink.url);
+  if (!url) return tl::unexpected(url.error());
+  auto l = mavlink::make_link(*url, mavlink::LinkOptions{}, clock);
+  if (!l) return tl::unexpected(l.error());
+  link = std::move(*l);
+  mavlink::RouterOptions ro;
+  ro.system_id = static_cast<uint8_t>(config->mavlink.system_id);
+  ro.fc_system_id = static_cast<uint8_t>(config->mavlink.fc_system_id);
+  ro.flow_component_id = static_cast<uint8_t>(config->mavlink.flow_component_id);
+  ro.vio_component_id = static_cast<uint8_t>(config->mavlink.vio_component_id);
+  ro.flow_component = is_flow_mode(config->mode) || config->mode == Mode::kOff;
+  ro.vio_component = is_vio_mode(config->mode);
+  ro.critical_after_ns = opt.critical_after_ns;
+  ro.encoder.firmware = to_mavlink(config->firmware);
+  ro.encoder.target_system = ro.fc_system_id;
+  router = std::make_unique<mavlink::Router>(
+      ro, [this](std::span<const uint8_t> b) { return link->send(b); });
+  link->set_receive_handler(
+      [this](std::span<const uint8_t> b) { router->on_bytes(b, clock.now_ns()); });
+
+  // 5. IMU source
+  if (!src.imu_pull) {
+    fc_imu = std::make_unique<imu::MavlinkRawImuSource>(fc_clock);
+    fc_imu->set_sink([this](const ImuSample& s) { push_imu(s); });
+    router->subscribe<mavlink::RawImu>(
+        [this](const mavlink::RawImu& m, const mavlink::RxMeta&) { fc_imu->on_message(m); });
+    if (src.imu_source_name.empty()) src.imu_source_name = "mavlink_raw_imu";
+  }
+  // Scale source: the MAVLink height ladder from the FC's telemetry.
+  router->subscribe<mavlink::GlobalPositionInt>(
+      [this](const mavlink::GlobalPositionInt& m, const mavlink::RxMeta& meta) {
+        std::lock_guard lock(state_mutex);
+        ladder.on_global_position_int(meta.t_rx_ns, m.relative_alt_mm / 1000.0);
+      });
+  router->subscribe<mavlink::VfrHud>([this](const mavlink::VfrHud& m, const mavlink::RxMeta& meta) {
+    std::lock_guard lock(state_mutex);
+    ladder.on_vfr_hud(meta.t_rx_ns, static_cast<double>(m.alt_m));
+  });
+  link->start();
+
+  // 6. capture
+  if (auto r = src.camera->open(); !r) return r;
+  capture_thread = std::thread([this] { capture_loop(); });
+  // 7. rangefinder
+  if (src.rangefinder) src.rangefinder->start();
+
+  // 8. saved calibration (camchain in the data dir; placeholder intrinsics when none)
+  const auto camchain = data_dir / "camchain.yaml";
+  CameraCalibration loaded =
+      src.fallback_calibration ? *src.fallback_calibration : placeholder_for(*config);
+  if (std::filesystem::exists(camchain)) {
+    auto text = read_file(camchain);
+    calibration::CamchainWarnings w;
+    auto chain = text ? calibration::parse_camchain(*text, &w)
+                      : Result<calibration::Camchain>(tl::unexpected(text.error()));
+    if (chain && !chain->cameras.empty()) {
+      loaded = chain->cameras.front().calibration;
+      loaded.placeholder = false;
+    } else {
+      bus_log("warn", fmt::format("saved camchain ignored: {}",
+                                  chain ? "no cameras" : chain.error().message));
+    }
+  }
+  {
+    std::lock_guard lock(cal_mutex);
+    cal = loaded;
+  }
+
+  // 9. estimator (the pre-arm gate is pure and evaluated on each health tick)
+  requested_mode = config->mode;
+  const auto first =
+      autodetect::resolve_mode(config->mode, {static_cast<bool>(src.rangefinder), false});
+  if (auto r = build_and_queue(*config, first.effective); !r) return r;
+  running_mode = first.effective;
+
+  // 10. pipeline and health
+  estimator_thread = std::thread([this] { estimator_loop(); });
+  health_thread = std::thread([this] { health_loop(); });
+
+  // 11. event handlers and the API
+  subscriptions.push_back(self.bus_.subscribe(Topic::kSetMode, [this](const Event& e) {
+    if (e.payload.contains("mode") && e.payload["mode"].is_string()) {
+      auto r = self.set_mode(e.payload["mode"].get<std::string>());
+      if (!r) bus_log("warn", r.error().message);
+    }
+  }));
+  subscriptions.push_back(self.bus_.subscribe(Topic::kUploadCalibration, [this](const Event& e) {
+    if (e.payload.contains("camchain") && e.payload["camchain"].is_string()) {
+      auto r = self.upload_camchain(e.payload["camchain"].get<std::string>());
+      if (!r) bus_log("warn", r.error().message);
+    }
+  }));
+  subscriptions.push_back(self.bus_.subscribe(Topic::kRecalibrateImuBiases, [this](const Event&) {
+    bus_log("warn", "recalibrate_imu_biases: no estimator here keeps IMU biases yet");
+  }));
+  if (opt.http) {
+    HttpApiOptions ho;
+    ho.bind = config->http.bind;
+    ho.port = opt.http_port ? *opt.http_port : config->http.port;
+    ho.web_root = opt.web_root;
+    ho.token = opt.http_token;
+    if (ho.token.empty()) {
+      auto t = load_token_file(config->http.token_file);
+      if (t) ho.token = *t;  // without a token mutating calls are refused
+    }
+    http = std::make_unique<HttpApi>(ho, self, self.bus_);
+    if (auto r = http->start(); !r) return r;
+  }
+  started = true;
+  if (opt.sd_notify) sd_notify(0, "READY=1");
+  return ok();
+}
+
+void Service::Impl::stop() {
+  if (stopping.exchange(true)) return;
+  if (opt.sd_notify) sd_notify(0, "STOPPING=1");
+  if (http) http->stop();
+  for (int id : subscriptions) self.bus_.unsubscribe(id);
+  subscriptions.clear();
+  frame_cv.notify_all();
+  if (calib_thread.joinable()) calib_thread.join();
+  if (estimator_thread.joinable()) estimator_thread.join();
+  if (health_thread.joinable()) health_thread.join();
+  if (src.rangefinder) src.rangefinder->stop();
+  if (capture_thread.joinable()) capture_thread.join();
+  if (src.camera) src.camera->close();
+  if (router && link) {
+    const uint64_t before = link->stats().frames_sent;
+    const uint64_t hb_before = router->stats().frames_out;
+    router->shutdown(clock.now_ns());
+    const uint64_t queued = router->stats().frames_out - hb_before;
+    // Let the I/O thread write the FLIGHT_TERMINATION heartbeats before the link closes.
+    for (int i = 0; i < 50 && link->stats().frames_sent < before + queued; ++i) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
+  }
+  if (link) link->stop();
+}
+
+void Service::Impl::bus_log(const std::string& level, const std::string& msg) {
+  self.bus_.publish(Event{Topic::kLog, {{"level", level}, {"msg", msg}}, clock.now_ns()});
+}
+
+void Service::Impl::capture_loop() {
+  while (!stopping) {
+    auto r = src.camera->next(100);
+    if (!r) {
+      bus_log("error", fmt::format("capture {}: {}", src.camera->name(), r.error().message));
+      return;
+    }
+    if (!*r) {
+      if (src.camera->exhausted()) return;
+      continue;
+    }
+    Frame f = std::move(**r);
+    if (src.imu_pull) {
+      for (const auto& s : src.imu_pull(f.t_exposure_ns + s_to_ns(src.imu_margin_s))) push_imu(s);
+    }
+    {
+      std::lock_guard lock(frame_mutex);
+      std::lock_guard slock(state_mutex);
+      ++stats.frames_captured;
+      if (pending_frame) ++stats.frames_dropped;  // the estimator always takes the newest frame
+      pending_frame = std::move(f);
+    }
+    frame_cv.notify_one();
+  }
+}
+
+void Service::Impl::estimator_loop() {
+  uint64_t watchdog_usec = 0;
+  const bool watchdog = opt.sd_notify && sd_watchdog_enabled(0, &watchdog_usec) > 0;
+  int64_t next_ping_ns = 0;
+  int64_t last_range_fed_ns = -1;
+  while (!stopping) {
+    {
+      std::lock_guard lock(swap_mutex);
+      if (next_est) {
+        const bool swap = static_cast<bool>(est);
+        est = std::move(next_est);
+        running_mode = next_mode;
+        last_range_fed_ns = -1;
+        if (swap) {
+          std::lock_guard slock(state_mutex);
+          ++stats.estimator_swaps;
+        }
+      }
+    }
+    // The watchdog is fed from this loop only: a stuck estimator stops the pings.
+    if (watchdog && clock.now_ns() >= next_ping_ns) {
+      sd_notify(0, "WATCHDOG=1");
+      next_ping_ns = clock.now_ns() + static_cast<int64_t>(watchdog_usec) * 1000 / 2;
+    }
+    std::optional<Frame> frame;
+    {
+      std::unique_lock lock(frame_mutex);
+      frame_cv.wait_for(lock, std::chrono::milliseconds(100),
+                        [this] { return pending_frame.has_value() || stopping.load(); });
+      if (!pending_frame || !est) continue;
+      frame = std::move(pending_frame);
+      pending_frame.reset();
+    }
+    std::deque<ImuSample> imu;
+    {
+      std::lock_guard lock(imu_mutex);
+      imu.swap(imu_queue);
+    }
+    for (const auto& s : imu) est->add_imu(s);
+    std::optional<RangeReading> range;
+    if (src.rangefinder) {
+      const auto st = src.rangefinder->latest(clock.now_ns());
+      if (st.fresh && st.reading && st.reading->valid) {
+        range = st.reading;
+        if (st.reading->t_sample_ns != last_range_fed_ns) {
+          est->add_range(*st.reading);
+          last_range_fed_ns = st.reading->t_sample_ns;
+        }
+      }
+    }
+    const int64_t now_feed = clock.now_ns();
+    if (running_mode.load() == Mode::kOpticalFlowDegraded) {
+      std::lock_guard lock(state_mutex);
+      est->add_scale(ladder.pick(now_feed), now_feed);
+    }
+    auto out = est->add_frame(*frame);
+    const int64_t t_done = clock.now_ns();
+    est_state = static_cast<int>(est->state());
+    mavlink::Refusal refusal = mavlink::Refusal::kNoOutput;
+    int64_t t_link = t_done;
+    if (out && requested_mode.load() == Mode::kOpticalFlow &&
+        running_mode.load() == Mode::kOpticalFlowDegraded &&
+        (out->state == EstimatorState::kConverged || out->state == EstimatorState::kConverging)) {
+      // Auto-flipped: the operator asked for rangefinder-scaled flow, so what runs is degraded,
+      // and the heartbeat says so (CRITICAL after critical_after_ns).
+      out->state = EstimatorState::kDegraded;
+    }
+    if (out) {
+      const bool companion = range && src.rangefinder;
+      refusal = router->publish(*out, companion ? &*range : nullptr, t_done);
+      t_link = clock.now_ns();
+    }
+    std::lock_guard lock(state_mutex);
+    ++stats.frames_estimated;
+    stats.imu_samples += imu.size();
+    for (const auto& s : imu) imu_sample_ns.push_back(s.t_sample_ns);
+    while (imu_sample_ns.size() > 4000) imu_sample_ns.pop_front();
+    last_frame_ns = t_done;
+    if (range) {
+      last_valid_range_ns = range->t_sample_ns;
+      ++stats.range_readings;
+    }
+    if (!out) continue;
+    ++stats.outputs;
+    if (refusal == mavlink::Refusal::kNone) ++stats.published;
+    const bool bad =
+        out->state == EstimatorState::kDegraded || out->state == EstimatorState::kFailed;
+    bad_since_ns = bad ? (bad_since_ns < 0 ? t_done : bad_since_ns) : -1;
+    last_output = *out;
+    last_output_ns = t_done;
+    if (out->flow) flow_output_ns.push_back(t_done);
+    while (flow_output_ns.size() > 400) flow_output_ns.pop_front();
+    lat_est_ms.push_back(static_cast<double>(t_done - frame->t_exposure_ns) / 1e6);
+    lat_link_ms.push_back(static_cast<double>(t_link - t_done) / 1e6);
+    while (lat_est_ms.size() > 100) lat_est_ms.pop_front();
+    while (lat_link_ms.size() > 100) lat_link_ms.pop_front();
+    stats.latency.samples++;
+    stats.latency.exposure_to_estimate_ms = mean(lat_est_ms);
+    stats.latency.estimate_to_link_ms = mean(lat_link_ms);
+    stats.latency.exposure_to_link_ms_max =
+        std::max(stats.latency.exposure_to_link_ms_max,
+                 static_cast<double>(t_link - frame->t_exposure_ns) / 1e6);
+  }
+}
+
+void Service::Impl::health_loop() {
+  int64_t next_health_ns = clock.now_ns();
+  while (!stopping) {
+    const int64_t now = clock.now_ns();
+    router->tick(now);
+    const auto tm = router->time_map();
+    if (tm.valid) fc_clock.set_offset_ns(-tm.offset_ns);
+    // Auto-flip, live: optical_flow without a healthy, fresh rangefinder runs degraded (and
+    // flips back). Give the rangefinder a second after start before judging it.
+    if (now - start_ns > kNsPerSec) {
+      bool companion = false;
+      if (src.rangefinder) {
+        const auto st = src.rangefinder->latest(now);
+        companion = st.healthy && st.fresh;
+      }
+      const auto res = autodetect::resolve_mode(requested_mode.load(), {companion, false});
+      Mode pending_or_running = running_mode.load();
+      {
+        std::lock_guard lock(swap_mutex);
+        if (next_est) pending_or_running = next_mode;
+      }
+      if (res.effective != pending_or_running) {
+        auto r = build_and_queue(*store.current(), res.effective);
+        bus_log(r ? "warn" : "error",
+                r ? fmt::format("mode {} runs as {}: {}", to_string(requested_mode.load()),
+                                to_string(res.effective),
+                                res.reason.empty() ? "rangefinder back" : res.reason)
+                  : r.error().message);
+      }
+    }
+    if (now >= next_health_ns) {
+      next_health_ns = now + opt.health_period_ns;
+      auto snap = build_snapshot(now);
+      {
+        std::lock_guard lock(state_mutex);
+        snapshot = snap;
+      }
+      auto j = health_json();
+      self.bus_.publish(Event{Topic::kHealth, j, now});
+      if (auto w = write_file_atomic(data_dir / opt.state_file, j.dump(2) + "\n"); !w) {
+        bus_log("warn", w.error().message);
+      }
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+}
+
+health::HealthSnapshot Service::Impl::build_snapshot(int64_t now) const {
+  const auto config = store.current();
+  health::HealthSnapshot s;
+  const Mode running = running_mode.load();
+  const Mode requested = requested_mode.load();
+  const auto& reg = estimators::builtin_registry();
+  s.available_estimators = available_modes(*config);
+  s.optical_flow_supported =
+      src.camera && reg.available(estimators::estimator_id_for_mode(Mode::kOpticalFlow));
+  s.vio_supported = src.camera && (src.imu_pull || link) &&
+                    reg.available(estimators::estimator_id_for_mode(Mode::kVio));
+  s.rangefinder_topology = std::string(to_string(config->rangefinder.topology));
+  s.recommended_camera_id = src.camera ? src.camera->name() : std::string();
+  s.mode = std::string(to_string(running));
+  s.estimator_state = std::string(to_string(static_cast<EstimatorState>(est_state.load())));
+  s.imu_source = src.imu_source_name;
+  s.detected_camera_count = src.detected_camera_count;
+  if (!src.detected_rangefinder.empty()) s.detected_rangefinder_driver = src.detected_rangefinder;
+  if (src.suggested_mode) {
+    s.suggested_mode = std::string(to_string(*src.suggested_mode));
+    s.suggested_mode_reason = src.suggested_mode_reason;
+  }
+  bool intrinsics = false;
+  {
+    std::lock_guard lock(cal_mutex);
+    intrinsics = !cal.placeholder;
+  }
+  s.camera_intrinsics_loaded = intrinsics;
+
+  health::PreArmInputs in;
+  in.mode = std::string(to_string(requested));  // the operator's mode: a flip to degraded blocks
+  in.now_ns = now;
+  in.intrinsics_loaded = intrinsics;
+  in.extrinsics_loaded = intrinsics;
+  if (src.rangefinder) {
+    const auto st = src.rangefinder->latest(now);
+    in.rangefinder_healthy = st.healthy && st.fresh;
+  }
+  std::lock_guard lock(state_mutex);
+  s.imu_rate_hz =
+      rate_hz(imu_sample_ns, imu_sample_ns.empty() ? now : imu_sample_ns.back(), 2 * kNsPerSec);
+  s.flow_rate_hz = rate_hz(flow_output_ns, now, 2 * kNsPerSec);
+  in.pipeline_running = !stopping && last_frame_ns && now - *last_frame_ns < 500 * kNsPerMs;
+  in.last_output_ns = last_output_ns;
+  in.estimator_state = static_cast<EstimatorState>(est_state.load());
+  in.last_range_ns = last_valid_range_ns;
+  // The ladder's pick right now, labelled with its true rung (static when the FC says nothing).
+  in.scale_pick = ladder.pick(now);
+  in.scale_pick_ns = now;
+  if (last_output) {
+    const auto& o = *last_output;
+    s.estimator_feature_count = o.feature_count;
+    s.estimator_drift_estimate_m = o.drift_estimate_m;
+    s.camera_imu_sync_offset_ms = o.sync_offset_ms;
+    in.sync_offset_ms = o.sync_offset_ms;
+    in.feature_count = o.feature_count;
+    if (o.flow) {
+      s.flow_quality = o.flow->flow_quality;
+      in.flow_quality = o.flow->flow_quality;
+      if (o.flow->flow_distance_m > 0) s.flow_distance_m = o.flow->flow_distance_m;
+      s.flow_scale_source = std::string(to_string(o.flow->flow_scale_source));
+    }
+    if (o.vio) {
+      s.vio_state = std::string(to_string(o.state));
+      s.vio_reset_counter = o.vio->reset_counter;
+    }
+  }
+  const auto comp = mavlink::component_state(
+      last_output ? std::optional<EstimatorState>(last_output->state) : std::nullopt, bad_since_ns,
+      last_output_ns.value_or(-1), now, opt.critical_after_ns, stopping.load());
+  s.companion_state = mav_state_name(comp);
+  health::PreArmOptions po;
+  po.flow_quality_min = config->flow_quality_min;
+  s.pre_arm_report = health::evaluate_prearm(in, po);
+  return s;
+}
+
+nlohmann::json Service::Impl::health_json() const {
+  std::lock_guard lock(state_mutex);
+  auto j = health::to_json(snapshot);
+  j["pipeline"] = {
+      {"framesCaptured", stats.frames_captured},
+      {"framesEstimated", stats.frames_estimated},
+      {"framesDropped", stats.frames_dropped},
+      {"outputs", stats.outputs},
+      {"published", stats.published},
+      {"estimatorSwaps", stats.estimator_swaps},
+      {"latencyExposureToEstimateMs", stats.latency.exposure_to_estimate_ms},
+      {"latencyEstimateToLinkMs", stats.latency.estimate_to_link_ms},
+      {"latencyExposureToLinkMaxMs", stats.latency.exposure_to_link_ms_max},
+  };
+  return j;
+}
+
+// ---------------------------------------------------------------------------------------------
+
+Service::Service(ServiceOptions options, const Clock& clock)
+    : impl_(std::make_unique<Impl>(std::move(options), clock, *this)) {}
+
+Service::~Service() {
+  stop();
+}
+
+Status Service::start() {
+  auto r = impl_->start();
+  if (!r) stop();
+  return r;
+}
+
+void Service::stop() {
+  impl_->stop();
+}
+
+Status Service::reload() {
+  if (impl_->opt.config_path.empty())
+    return fail(ErrorCode::kUnavailable, "reload: no config file");
+  auto loaded = load_config_file(impl_->opt.config_path);
+  if (!loaded)
+    return fail(loaded.error().code, "reload refused, old config kept: {}", loaded.error().message);
+  return apply_config(*loaded);
+}
+
+Status Service::apply_config(const Config& config) {
+  const auto issues = validate(config);
+  if (!issues.empty()) {
+    return fail(ErrorCode::kInvalidArgument, "config refused, old config kept: {}: {}",
+                issues.front().field, issues.front().message);
+  }
+  if (auto r = impl_->mode_possible(config, config.mode); !r) {
+    return fail(r.error().code, "config refused, old config kept: {}", r.error().message);
+  }
+  if (auto r = impl_->build_and_queue(config, config.mode); !r) {
+    return fail(r.error().code, "config refused, old config kept: {}", r.error().message);
+  }
+  if (auto r = impl_->store.replace(config); !r) return r;
+  impl_->requested_mode = config.mode;
+  return ok();
+}
+
+int Service::run_until_signal(const std::function<bool()>& until) {
+  SignalWatcher signals;
+  while (!(until && until())) {
+    const auto sig = signals.wait(100);
+    if (!sig) continue;
+    if (*sig == SIGHUP) {
+      auto r = reload();
+      impl_->bus_log(r ? "info" : "error", r ? "config reloaded" : r.error().message);
+      continue;
+    }
+    break;  // SIGTERM / SIGINT
+  }
+  stop();
+  return 0;
+}
+
+nlohmann::json Service::health() {
+  return impl_->health_json();
+}
+
+std::string Service::config_yaml() {
+  return to_yaml(*impl_->store.current());
+}
+
+Status Service::set_mode(const std::string& name) {
+  auto mode = parse_mode(name);
+  if (!mode) return tl::unexpected(mode.error());
+  Config candidate = *impl_->store.current();
+  candidate.mode = *mode;
+  return apply_config(candidate);
+}
+
+Status Service::upload_camchain(const std::string& yaml) {
+  calibration::CamchainWarnings w;
+  auto chain = calibration::parse_camchain(yaml, &w);
+  if (!chain)
+    return fail(chain.error().code, "camchain refused, saved one kept: {}", chain.error().message);
+  if (chain->cameras.empty())
+    return fail(ErrorCode::kInvalidArgument, "camchain refused: no cameras");
+  auto text = calibration::write_camchain(*chain);
+  if (!text) return tl::unexpected(text.error());
+  if (auto r = write_file_atomic(camchain_path(), *text); !r) return r;
+  CameraCalibration c = chain->cameras.front().calibration;
+  c.placeholder = false;
+  return impl_->apply_calibration(c);
+}
+
+Result<nlohmann::json> Service::start_calibration(const std::string& bundle_json) {
+  std::lock_guard lock(impl_->calib_mutex);
+  if (impl_->calib_busy) return fail(ErrorCode::kUnavailable, "a calibration is already running");
+  if (impl_->calib_thread.joinable()) impl_->calib_thread.join();
+  impl_->calib_busy = true;
+  const int job = ++impl_->calib_jobs;
+  impl_->calib_thread = std::thread([this, job, bundle = bundle_json] {
+    Impl& m = *impl_;
+    auto progress = [&](std::string_view stage, double percent, std::string_view detail) {
+      bus_.publish(Event{Topic::kCalibrationProgress,
+                         {{"job", job}, {"stage", stage}, {"percent", percent}, {"detail", detail}},
+                         m.clock.now_ns()});
+    };
+    auto input = calibration::parse_bundle_json(bundle);
+    calibration::RunnerOptions ro;
+    ro.data_dir = m.data_dir;
+    Result<calibration::CalibrationResult> result =
+        input ? calibration::run_calibration(*input, ro, progress)
+              : Result<calibration::CalibrationResult>(tl::unexpected(input.error()));
+    if (result) {
+      CameraCalibration c = result->calibration;
+      c.placeholder = false;
+      auto applied = m.apply_calibration(c);
+      bus_.publish(Event{Topic::kCalibrationComplete,
+                         {{"job", job},
+                          {"result",
+                           {{"fx", result->fx},
+                            {"fy", result->fy},
+                            {"cx", result->cx},
+                            {"cy", result->cy},
+                            {"timeshiftCamImuS", result->timeshift_cam_imu_s},
+                            {"reprojectionRmsPx", result->reprojection_rms_px},
+                            {"framesUsed", result->frames_used},
+                            {"camchainPath", result->camchain_path.string()},
+                            {"applied", static_cast<bool>(applied)}}}},
+                         m.clock.now_ns()});
+    } else {
+      bus_.publish(Event{Topic::kCalibrationComplete,
+                         {{"job", job}, {"error", result.error().message}},
+                         m.clock.now_ns()});
+    }
+    m.calib_busy = false;
+  });
+  return nlohmann::json{{"job", job}, {"status", "queued"}};
+}
+
+int Service::http_port() const {
+  return impl_->http ? impl_->http->port() : 0;
+}
+
+health::HealthSnapshot Service::snapshot() const {
+  std::lock_guard lock(impl_->state_mutex);
+  return impl_->snapshot;
+}
+
+health::HealthSnapshot Service::build_snapshot(int64_t now_ns) const {
+  return impl_->build_snapshot(now_ns);
+}
+
+PipelineStats Service::pipeline_stats() const {
+  std::lock_guard lock(impl_->state_mutex);
+  return impl_->stats;
+}
+
+Mode Service::running_mode() const {
+  return impl_->running_mode.load();
+}
+
+CameraCalibration Service::calibration() const {
+  std::lock_guard lock(impl_->cal_mutex);
+  return impl_->cal;
+}
+
+std::filesystem::path Service::camchain_path() const {
+  return impl_->data_dir / "camchain.yaml";
+}
+
+std::filesystem::path Service::state_file_path() const {
+  return impl_->data_dir / impl_->opt.state_file;
+}
+
+std::vector<std::string> Service::available_modes() const {
+  return impl_->available_modes(*impl_->store.current());
+}
+
+}  // namespace vn::app

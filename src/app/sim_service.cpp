@@ -1,0 +1,206 @@
+#include "app/sim_service.hpp"
+
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <chrono>
+
+#include "capture_sim/sim_source.hpp"
+#include "mavlink/link.hpp"
+
+namespace vn::app {
+namespace {
+
+// The simulator's camera paced to its stamps on the local clock, so the service sees frames
+// when a real camera would deliver them.
+class PacedSimCamera final : public capture::CameraSource {
+ public:
+  PacedSimCamera(capture::SimSourceOptions o, const Clock& clock)
+      : src_(std::move(o)), clock_(clock) {}
+  [[nodiscard]] std::string name() const override { return src_.name(); }
+  Status open() override { return src_.open(); }
+  Result<std::optional<Frame>> next(int timeout_ms) override {
+    if (!held_) {
+      auto f = src_.next(timeout_ms);
+      if (!f) return f;
+      if (!*f) return f;
+      held_ = std::move(**f);
+    }
+    const int64_t wait_ns = held_->t_exposure_ns - clock_.now_ns();
+    if (wait_ns > 0) {
+      std::this_thread::sleep_for(
+          std::chrono::nanoseconds(std::min<int64_t>(wait_ns, int64_t{timeout_ms} * kNsPerMs)));
+      if (held_->t_exposure_ns > clock_.now_ns()) return std::optional<Frame>{};
+    }
+    std::optional<Frame> out = std::move(held_);
+    held_.reset();
+    return out;
+  }
+  void close() override { src_.close(); }
+  [[nodiscard]] bool exhausted() const override { return !held_ && src_.exhausted(); }
+  [[nodiscard]] capture::NegotiatedFormat format() const override { return src_.format(); }
+  [[nodiscard]] capture::CaptureStats stats() const override { return src_.stats(); }
+  std::vector<ImuSample> imu_until(int64_t t_ns) { return src_.imu_until(t_ns); }
+
+ private:
+  capture::SimSource src_;
+  const Clock& clock_;
+  std::optional<Frame> held_;
+};
+
+uint16_t free_udp_port() {
+  const int fd = ::socket(AF_INET, SOCK_DGRAM, 0);
+  if (fd < 0) return 0;
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  socklen_t len = sizeof(a);
+  uint16_t port = 0;
+  if (::bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof(a)) == 0 &&
+      ::getsockname(fd, reinterpret_cast<sockaddr*>(&a), &len) == 0) {
+    port = ntohs(a.sin_port);
+  }
+  ::close(fd);
+  return port;
+}
+
+}  // namespace
+
+SimWorld::SimWorld(SimWorldOptions options, const Clock& clock)
+    : options_(std::move(options)), clock_(clock) {}
+
+Result<std::unique_ptr<SimWorld>> SimWorld::create(SimWorldOptions options, const Clock& clock) {
+  options.sim.start_ns = clock.now_ns() + s_to_ns(options.lead_s);
+  auto made = sim::Simulator::create(options.sim);
+  if (!made) return tl::unexpected(made.error());
+  std::unique_ptr<SimWorld> w(new SimWorld(std::move(options), clock));
+  w->truth_.emplace(std::move(*made));
+  return w;
+}
+
+sim::GroundTruth SimWorld::truth_at(int64_t t_ns) const {
+  std::lock_guard lock(mutex_);
+  return truth_->truth_at(std::clamp(t_ns, truth_->start_ns(), truth_->end_ns()));
+}
+
+int64_t SimWorld::end_ns() const {
+  std::lock_guard lock(mutex_);
+  return truth_->end_ns();
+}
+
+CameraCalibration SimWorld::calibration() const {
+  const auto& k = options_.sim.camera;
+  CameraCalibration c;
+  c.width = k.width;
+  c.height = k.height;
+  c.fx = k.fx;
+  c.fy = k.fy;
+  c.cx = k.cx;
+  c.cy = k.cy;
+  c.model = DistortionModel::kRadtan;
+  c.distortion = k.radtan;
+  c.T_body_cam = options_.sim.T_body_cam;
+  c.timeshift_cam_imu_s = options_.sim.timeshift_cam_imu_s;
+  c.placeholder = false;
+  return c;
+}
+
+SourcesFactory SimWorld::sources_factory() {
+  return [this](const Config&) -> Result<ServiceSources> {
+    ServiceSources s;
+    capture::SimSourceOptions so;
+    so.sim = options_.sim;
+    auto cam = std::make_unique<PacedSimCamera>(so, clock_);
+    PacedSimCamera* cam_ptr = cam.get();
+    s.camera = std::move(cam);
+    s.imu_pull = [cam_ptr](int64_t t_ns) { return cam_ptr->imu_until(t_ns); };
+    s.imu_source_name = "sim";
+    s.imu_margin_s =
+        2.0 / options_.sim.imu_rate_hz + std::max(0.0, options_.sim.timeshift_cam_imu_s);
+    // Exact numbers, but flagged as a placeholder: "intrinsics loaded" means a camchain was.
+    CameraCalibration fallback = calibration();
+    fallback.placeholder = true;
+    s.fallback_calibration = fallback;
+    s.detected_camera_count = 1;
+    if (options_.rangefinder) {
+      auto r = std::make_unique<rangefinder::SimRangeSensor>(
+          [this](int64_t t_ns) {
+            const auto t = truth_at(t_ns);
+            const double cos_tilt = t.T_world_body.linear()(2, 2);  // beam along body −z
+            return cos_tilt > 0.1 ? t.height_m / cos_tilt : 100.0;
+          },
+          clock_, options_.range);
+      range_ = r.get();
+      s.rangefinder = std::move(r);
+      s.detected_rangefinder = "sim";
+      s.suggested_mode = Mode::kOpticalFlow;
+      s.suggested_mode_reason = "simulated downward camera and rangefinder";
+    } else {
+      s.suggested_mode = Mode::kOpticalFlowDegraded;
+      s.suggested_mode_reason = "simulated downward camera, no rangefinder";
+    }
+    return s;
+  };
+}
+
+Result<std::unique_ptr<SimFcRig>> SimFcRig::start(const mavlink::SimFcOptions& options,
+                                                  const SimWorld& world, const Clock& clock) {
+  std::unique_ptr<SimFcRig> rig(new SimFcRig());
+  rig->clock_ = &clock;
+  rig->offset_ns_ = options.clock_offset_ns;
+  rig->port_ = free_udp_port();
+  if (rig->port_ == 0) return fail(ErrorCode::kIo, "sim FC: no free UDP port on 127.0.0.1");
+  auto url = mavlink::parse_link_url(fmt::format("udpin://127.0.0.1:{}", rig->port_));
+  if (!url) return tl::unexpected(url.error());
+  auto link = mavlink::make_link(*url, mavlink::LinkOptions{}, clock);
+  if (!link) return tl::unexpected(link.error());
+  rig->link_ = std::move(*link);
+  SimFcRig* self = rig.get();
+  rig->fc_ = std::make_unique<mavlink::SimFc>(
+      options,
+      [&world](int64_t t_ns) -> std::optional<mavlink::SimFcTruth> {
+        const auto t = world.truth_at(t_ns);
+        mavlink::SimFcTruth f;
+        f.p_world_m = t.T_world_body.translation();
+        f.v_world_m_s = t.v_world_m_s;
+        f.q_world_body = Quat(t.T_world_body.linear());
+        f.gyro_body_rad_s = t.omega_body_rad_s;
+        f.accel_body_m_s2 =
+            t.T_world_body.linear().transpose() * (t.accel_world_m_s2 + Vec3(0, 0, 9.80665));
+        return f;
+      },
+      [self](std::span<const uint8_t> b) { return self->link_->send(b); });
+  rig->link_->set_receive_handler(
+      [self](std::span<const uint8_t> b) { self->fc_->on_bytes(b, self->clock_->now_ns()); });
+  rig->link_->start();
+  rig->thread_ = std::thread([self] {
+    while (!self->stop_) {
+      self->fc_->step(self->clock_->now_ns());
+      std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    }
+  });
+  return rig;
+}
+
+SimFcRig::~SimFcRig() {
+  stop();
+}
+
+void SimFcRig::stop() {
+  stop_ = true;
+  if (thread_.joinable()) thread_.join();
+  if (link_) link_->stop();
+}
+
+std::string SimFcRig::companion_url() const {
+  return fmt::format("udp://127.0.0.1:{}", port_);
+}
+
+Result<mavlink::Firmware> parse_sim_firmware(const std::string& name) {
+  return mavlink::parse_firmware(name);
+}
+
+}  // namespace vn::app

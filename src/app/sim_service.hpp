@@ -1,0 +1,95 @@
+#pragma once
+// The service on the simulator (issue 7 item 7): a paced simulated camera and IMU, the
+// simulated rangefinder twin and a simulated flight controller on a real loopback UDP link, all
+// reading one ground truth on the local monotonic clock.
+
+#include <atomic>
+#include <cstdint>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <string>
+#include <thread>
+
+#include "app/service.hpp"
+#include "core/time.hpp"
+#include "mavlink/sim_fc.hpp"
+#include "rangefinder/sim.hpp"
+#include "sim/simulator.hpp"
+
+namespace vn::mavlink {
+class Link;
+}
+
+namespace vn::app {
+
+/// Options of the simulated world.
+struct SimWorldOptions {
+  sim::SimOptions sim;                 ///< trajectory, camera, IMU; start_ns is set to now + lead
+  double lead_s{0.5};                  ///< first frame this long after create() (service start-up)
+  bool rangefinder{true};              ///< give the companion a simulated rangefinder
+  rangefinder::SimRangeOptions range;  ///< its noise and limits
+};
+
+/// Ground truth shared by the simulated sensors and the simulated FC.
+class SimWorld {
+ public:
+  /// Builds the truth simulator; frames start lead_s after now on `clock`.
+  static Result<std::unique_ptr<SimWorld>> create(SimWorldOptions options,
+                                                  const Clock& clock = MonotonicClock::instance());
+  /// A sources factory for ServiceOptions (call once: one camera, one rangefinder).
+  SourcesFactory sources_factory();
+  /// The rangefinder twin (after the factory ran; null if none), e.g. to unplug it.
+  [[nodiscard]] rangefinder::SimRangeSensor* rangefinder() const { return range_; }
+  /// Truth at local monotonic t_ns (clamped to the run).
+  [[nodiscard]] sim::GroundTruth truth_at(int64_t t_ns) const;
+  /// The effective simulator options (start_ns filled in).
+  [[nodiscard]] const sim::SimOptions& sim_options() const { return options_.sim; }
+  /// Last timestamp of the run.
+  [[nodiscard]] int64_t end_ns() const;
+  /// The simulated camera's exact calibration as a camchain would carry it.
+  [[nodiscard]] CameraCalibration calibration() const;
+
+ private:
+  SimWorld(SimWorldOptions options, const Clock& clock);
+  SimWorldOptions options_;
+  const Clock& clock_;
+  mutable std::mutex mutex_;
+  std::optional<sim::Simulator> truth_;
+  rangefinder::SimRangeSensor* range_{nullptr};
+};
+
+/// A simulated FC listening on udpin://127.0.0.1:PORT, stepped on its own thread.
+class SimFcRig {
+ public:
+  /// Binds a free loopback port and starts stepping the FC at ~200 Hz.
+  static Result<std::unique_ptr<SimFcRig>> start(const mavlink::SimFcOptions& options,
+                                                 const SimWorld& world,
+                                                 const Clock& clock = MonotonicClock::instance());
+  ~SimFcRig();
+  SimFcRig(const SimFcRig&) = delete;
+  SimFcRig& operator=(const SimFcRig&) = delete;
+  /// The URL the companion uses (udp://127.0.0.1:PORT).
+  [[nodiscard]] std::string companion_url() const;
+  /// The FC model (what it received).
+  [[nodiscard]] const mavlink::SimFc& fc() const { return *fc_; }
+  /// The FC's clock offset (fc = local + offset).
+  [[nodiscard]] int64_t clock_offset_ns() const { return offset_ns_; }
+  /// Stops the stepping thread and closes the link; idempotent.
+  void stop();
+
+ private:
+  SimFcRig() = default;
+  const Clock* clock_{nullptr};
+  uint16_t port_{0};
+  int64_t offset_ns_{0};
+  std::unique_ptr<mavlink::Link> link_;
+  std::unique_ptr<mavlink::SimFc> fc_;
+  std::atomic<bool> stop_{false};
+  std::thread thread_;
+};
+
+/// Maps a MAVLink firmware to the FC model's (same names).
+Result<mavlink::Firmware> parse_sim_firmware(const std::string& name);
+
+}  // namespace vn::app

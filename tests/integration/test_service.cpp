@@ -1,0 +1,378 @@
+// The service on the simulator (issue 7 item 9): simulated camera, IMU and rangefinder twin, the
+// HTTP API on a free loopback port, and the simulated ArduPilot FC on a real UDP link on
+// 127.0.0.1. Waits are bounded (hang guards), never timing asserts on the CPU's speed; the only
+// timing asserted is the ~1 s reaction to a dead rangefinder, with generous slack.
+
+#include <gtest/gtest.h>
+#include <stdlib.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <nlohmann/json.hpp>
+#include <thread>
+
+#include "app/service.hpp"
+#include "app/sim_service.hpp"
+#include "calibration/camchain.hpp"
+#include "core/fs.hpp"
+#include "mavlink/generated/messages.hpp"
+
+// Last: resolv.h (pulled in by httplib) defines _res, which Eigen uses as a parameter name.
+#include <httplib.h>
+
+namespace vn::app {
+namespace {
+
+using namespace std::chrono_literals;
+constexpr uint8_t kFlowComp = 198;
+
+std::filesystem::path temp_dir() {
+  std::string tmpl = (std::filesystem::temp_directory_path() / "vn_service_XXXXXX").string();
+  char* made = ::mkdtemp(tmpl.data());
+  return made ? std::filesystem::path(made) : std::filesystem::path();
+}
+
+// Polls `pred` every 20 ms until true or `limit` passes (a hang guard, not a timing assert).
+template <class Pred>
+bool wait_for(Pred pred, std::chrono::milliseconds limit) {
+  const auto end = std::chrono::steady_clock::now() + limit;
+  while (std::chrono::steady_clock::now() < end) {
+    if (pred()) return true;
+    std::this_thread::sleep_for(20ms);
+  }
+  return pred();
+}
+
+nlohmann::json get_health(int port) {
+  httplib::Client c("127.0.0.1", port);
+  auto r = c.Get("/api/v1/health");
+  if (!r || r->status != 200) return {};
+  return nlohmann::json::parse(r->body, nullptr, false);
+}
+
+const nlohmann::json* find_check(const nlohmann::json& report, const std::string& id) {
+  for (const auto& c : report["checks"]) {
+    if (c["id"] == id) return &c;
+  }
+  return nullptr;
+}
+
+// Heartbeats from our flow component received at or after t_ns.
+std::vector<uint8_t> flow_heartbeats_since(const mavlink::SimFc& fc, int64_t t_ns) {
+  std::vector<uint8_t> out;
+  for (const auto& r : fc.received()) {
+    if (r.t_rx_ns < t_ns || r.frame.compid != kFlowComp) continue;
+    if (const auto* hb = std::get_if<mavlink::Heartbeat>(&r.msg)) out.push_back(hb->system_status);
+  }
+  return out;
+}
+
+TEST(ServiceOnSimulator, FlowToSimulatedFcOverUdpThenRangefinderDies) {
+  const Clock& clock = MonotonicClock::instance();
+  const auto dir = temp_dir();
+  ASSERT_FALSE(dir.empty());
+
+  SimWorldOptions wo;
+  wo.sim.trajectory = "figure8";
+  wo.sim.duration_s = 60.0;  // longer than the test: the service is stopped before the end
+  wo.sim.speed_m_s = 0.8;
+  wo.sim.camera.width = 320;
+  wo.sim.camera.height = 240;
+  wo.sim.camera.fx = wo.sim.camera.fy = 200.0;
+  wo.sim.camera.cx = 159.5;
+  wo.sim.camera.cy = 119.5;
+  wo.sim.camera_fps = 30.0;
+  wo.sim.imu_rate_hz = 200.0;
+  wo.lead_s = 1.0;
+  auto world = SimWorld::create(wo);
+  ASSERT_TRUE(world) << world.error().message;
+
+  mavlink::SimFcOptions fo;
+  fo.firmware = mavlink::Firmware::kArduPilot;
+  auto rig = SimFcRig::start(fo, **world);
+  ASSERT_TRUE(rig) << rig.error().message;
+
+  Config config;
+  config.mode = Mode::kOpticalFlow;
+  config.firmware = Firmware::kArdupilot;
+  config.mavlink.url = (*rig)->companion_url();
+  config.camera.width = 320;
+  config.camera.height = 240;
+  config.output_rate_hz = 20.0;
+  config.data_dir = dir.string();
+
+  ServiceOptions so;
+  so.config = config;
+  so.sources = (*world)->sources_factory();
+  so.skip_profile_gate = true;
+  so.http_port = 0;
+  so.http_token = "test-token";
+  so.sd_notify = false;
+  Service service(so);
+  ASSERT_TRUE(service.start());
+  const int port = service.http_port();
+  ASSERT_GT(port, 0);
+
+  // Converged flow with a fresh rangefinder, seen through the API.
+  nlohmann::json h;
+  ASSERT_TRUE(wait_for(
+      [&] {
+        h = get_health(port);
+        return h.is_object() && h["estimatorState"] == "converged" &&
+               h["preArmReport"]["armable"] == true;
+      },
+      20s))
+      << h.dump(2);
+  EXPECT_EQ(h["mode"], "optical_flow");
+  EXPECT_EQ(h["flowScaleSource"], "rangefinder");
+  EXPECT_EQ(h["imuSource"], "sim");
+  ASSERT_TRUE(h["imuRateHz"].is_number());
+  EXPECT_NEAR(h["imuRateHz"].get<double>(), 200.0, 20.0);
+  EXPECT_EQ(h["cameraIntrinsicsLoaded"], false);  // no camchain in the data dir yet
+  EXPECT_EQ(h["companionState"], "active");
+  EXPECT_EQ(h["detectedRangefinderDriver"], "sim");
+  const auto avail = h["availableEstimators"].get<std::vector<std::string>>();
+  EXPECT_NE(std::find(avail.begin(), avail.end(), "optical_flow"), avail.end());
+  EXPECT_NE(std::find(avail.begin(), avail.end(), "off"), avail.end());
+  EXPECT_EQ(std::find(avail.begin(), avail.end(), "vio"), avail.end());  // no engine in this build
+  for (const char* id : {"companion_active", "flow_quality", "rangefinder"}) {
+    const auto* c = find_check(h["preArmReport"], id);
+    ASSERT_NE(c, nullptr) << id;
+    EXPECT_EQ((*c)["severity"], "ok") << id;
+  }
+  EXPECT_TRUE(h["pipeline"]["latencyExposureToEstimateMs"].get<double>() > 0.0);
+  ASSERT_TRUE(std::filesystem::exists(service.state_file_path()));
+  {
+    auto text = read_file(service.state_file_path());
+    ASSERT_TRUE(text);
+    auto j = nlohmann::json::parse(*text, nullptr, false);
+    ASSERT_TRUE(j.is_object());
+    EXPECT_TRUE(j.contains("preArmReport"));
+  }
+
+  // Two seconds of flow at the FC: rate and values against truth.
+  const int64_t w0 = clock.now_ns();
+  std::this_thread::sleep_for(2s);
+  const int64_t w1 = clock.now_ns();
+  const auto flows = (*rig)->fc().received();
+  int n = 0;
+  int compared = 0;
+  double sq_err = 0.0;
+  double max_h_err = 0.0;
+  for (const auto& r : flows) {
+    if (r.t_rx_ns < w0 || r.t_rx_ns >= w1 || r.frame.compid != kFlowComp) continue;
+    const auto* f = std::get_if<mavlink::OpticalFlow>(&r.msg);
+    if (!f) continue;
+    ++n;
+    if (n % 10 == 1) {
+      std::printf(
+          "OPTICAL_FLOW t_us=%llu rx=%lld q=%d dist=%.2f rate=(%.3f, %.3f)\n",
+          static_cast<unsigned long long>(f->time_usec), static_cast<long long>(r.t_rx_ns / 1000),
+          f->quality, static_cast<double>(f->ground_distance_m),
+          static_cast<double>(f->flow_rate_x_rad_s), static_cast<double>(f->flow_rate_y_rad_s));
+    }
+    if (f->quality == 0 || f->ground_distance_m <= 0.0f) continue;
+    // The sample time in local time (the FC clock runs offset from ours).
+    // Until TIMESYNC converges (5 round trips at 1 Hz) the router sends local time as is.
+    int64_t t_local = static_cast<int64_t>(f->time_usec) * 1000;
+    if (std::llabs(t_local - r.t_rx_ns) > 500 * kNsPerMs) t_local -= (*rig)->clock_offset_ns();
+    if (std::llabs(t_local - r.t_rx_ns) > 500 * kNsPerMs) continue;
+    const auto truth = (*world)->truth_at(t_local);
+    const Mat3 R = truth.T_world_body.linear();
+    const Vec3 v_flu = R.transpose() * truth.v_world_m_s;
+    const Vec3 w_flu = truth.omega_body_rad_s;
+    // ArduPilot: body velocity = distance·(flow_rate − gyro) in FRD (DESIGN §6 signs).
+    const double hgt = static_cast<double>(f->ground_distance_m);
+    const double vx = hgt * (static_cast<double>(f->flow_rate_y_rad_s) + w_flu.y());
+    const double vy = -hgt * (static_cast<double>(f->flow_rate_x_rad_s) - w_flu.x());
+    sq_err += std::pow(vx - v_flu.x(), 2) + std::pow(vy - (-v_flu.y()), 2);
+    max_h_err = std::max(max_h_err, std::abs(hgt * R(2, 2) - truth.height_m));
+    ++compared;
+  }
+  const double rate = n / ns_to_s(w1 - w0);
+  EXPECT_GE(rate, 12.0) << n << " OPTICAL_FLOW in the window";
+  EXPECT_LE(rate, 23.0) << "ArduPilot takes at most ~22 Hz";
+  ASSERT_GE(compared, 10);
+  const double rms = std::sqrt(sq_err / compared);
+  EXPECT_LT(rms, 0.25) << "velocity implied by the FC's flow messages vs truth [m/s]";
+  EXPECT_LT(max_h_err, 0.15) << "ground distance vs true height [m]";
+  EXPECT_FALSE((*rig)->fc().received_of<mavlink::DistanceSensor>().empty());
+  {
+    const auto hbs = flow_heartbeats_since((*rig)->fc(), w0);
+    ASSERT_FALSE(hbs.empty());
+    EXPECT_EQ(hbs.back(), mavlink::MAV_STATE_ACTIVE);
+  }
+
+  // An impossible mode is refused with the reason and the running one kept.
+  {
+    auto refused = service.set_mode("vio");
+    ASSERT_FALSE(refused);
+    EXPECT_NE(refused.error().message.find("vio"), std::string::npos) << refused.error().message;
+    httplib::Client c("127.0.0.1", port);
+    httplib::Headers auth{{"Authorization", "Bearer test-token"}};
+    auto r = c.Post("/api/v1/mode", auth, R"({"mode":"bogus"})", "application/json");
+    ASSERT_TRUE(r);
+    EXPECT_GE(r->status, 400);
+    EXPECT_EQ(service.running_mode(), Mode::kOpticalFlow);
+  }
+
+  // Camchain upload through the API: a bad one is refused and nothing saved, a good one is
+  // persisted and flips cameraIntrinsicsLoaded, and its timeshift reaches the estimator's params.
+  {
+    httplib::Client c("127.0.0.1", port);
+    httplib::Headers auth{{"Authorization", "Bearer test-token"}};
+    auto bad = c.Put("/api/v1/calibration/camchain", auth, "cam0: {camera_model: pinhole}\n",
+                     "application/yaml");
+    ASSERT_TRUE(bad);
+    EXPECT_GE(bad->status, 400);
+    EXPECT_FALSE(std::filesystem::exists(service.camchain_path()));
+    calibration::Camchain chain;
+    calibration::CamchainCamera cam;
+    cam.calibration = (*world)->calibration();
+    cam.calibration.timeshift_cam_imu_s = 0.004;
+    chain.cameras.push_back(cam);
+    auto text = calibration::write_camchain(chain);
+    ASSERT_TRUE(text) << text.error().message;
+    auto good = c.Put("/api/v1/calibration/camchain", auth, *text, "application/yaml");
+    ASSERT_TRUE(good);
+    EXPECT_EQ(good->status, 200) << good->body;
+    EXPECT_TRUE(std::filesystem::exists(service.camchain_path()));
+    EXPECT_FALSE(service.calibration().placeholder);
+    EXPECT_NEAR(service.calibration().timeshift_cam_imu_s, 0.004, 1e-9);
+    EXPECT_TRUE(wait_for([&] { return get_health(port)["cameraIntrinsicsLoaded"] == true; }, 5s));
+    auto bad2 = c.Put("/api/v1/calibration/camchain", auth, "not: [yaml", "application/yaml");
+    ASSERT_TRUE(bad2);
+    EXPECT_GE(bad2->status, 400);
+    auto kept = read_file(service.camchain_path());
+    ASSERT_TRUE(kept);
+    EXPECT_EQ(*kept, *text);
+  }
+  // The swap restarted the estimator; let it converge again before unplugging the rangefinder.
+  ASSERT_TRUE(wait_for(
+      [&] {
+        h = get_health(port);
+        return h["estimatorState"] == "converged" && h["preArmReport"]["armable"] == true;
+      },
+      20s))
+      << h.dump(2);
+  ASSERT_TRUE(wait_for(
+      [&] {
+        const auto hbs = flow_heartbeats_since((*rig)->fc(), clock.now_ns() - 1100 * kNsPerMs);
+        return !hbs.empty() && hbs.back() == mavlink::MAV_STATE_ACTIVE;
+      },
+      5s));
+
+  // Unplug the rangefinder: the snapshot, the pre-arm report and the heartbeat follow.
+  auto* range = (*world)->rangefinder();
+  ASSERT_NE(range, nullptr);
+  const int64_t t_kill = clock.now_ns();
+  range->set_failing(true);
+  int64_t t_api = -1;
+  int64_t t_hb = -1;
+  nlohmann::json after;
+  wait_for(
+      [&] {
+        const int64_t now = clock.now_ns();
+        if (t_api < 0) {
+          auto j = get_health(port);
+          const auto* rc = j.is_object() ? find_check(j["preArmReport"], "rangefinder") : nullptr;
+          if (rc && (*rc)["severity"] == "blocking" && j["preArmReport"]["armable"] == false) {
+            t_api = now;
+            after = j;
+          }
+        }
+        if (t_hb < 0) {
+          const auto hbs = flow_heartbeats_since((*rig)->fc(), t_kill);
+          if (std::any_of(hbs.begin(), hbs.end(),
+                          [](uint8_t s) { return s != mavlink::MAV_STATE_ACTIVE; }))
+            t_hb = now;
+        }
+        return t_api >= 0 && t_hb >= 0;
+      },
+      8s);
+  ASSERT_GE(t_api, 0) << "pre-arm never blocked on the dead rangefinder";
+  ASSERT_GE(t_hb, 0) << "heartbeat status never changed";
+  const double api_s = ns_to_s(t_api - t_kill);
+  const double hb_s = ns_to_s(t_hb - t_kill);
+  std::printf(
+      "rangefinder unplugged: API pre-arm blocked after %.2f s, heartbeat changed after %.2f s\n",
+      api_s, hb_s);
+  // API: 0.25 s staleness + the 1 Hz snapshot. Heartbeat: flip + 1 s degraded → CRITICAL + the
+  // 1 Hz heartbeat phase (≤ ~2.3 s). Slack for loaded CI machines.
+  EXPECT_LT(api_s, 2.5);
+  EXPECT_LT(hb_s, 3.5);
+  EXPECT_EQ(after["mode"], "optical_flow_degraded");  // auto-flip, live
+  EXPECT_NE(after["flowScaleSource"], "rangefinder");
+
+  // Live reconfigure without restart: off, then stop sends FLIGHT_TERMINATION.
+  ASSERT_TRUE(service.set_mode("off"));
+  EXPECT_TRUE(wait_for([&] { return service.running_mode() == Mode::kOff; }, 5s));
+  EXPECT_GE(service.pipeline_stats().estimator_swaps, 2u);
+  const int64_t t_stop = clock.now_ns();
+  service.stop();
+  EXPECT_TRUE(wait_for(
+      [&] {
+        const auto hbs = flow_heartbeats_since((*rig)->fc(), t_stop);
+        return !hbs.empty() && hbs.back() == mavlink::MAV_STATE_FLIGHT_TERMINATION;
+      },
+      3s));
+  (*rig)->stop();
+  std::filesystem::remove_all(dir);
+}
+
+TEST(ServiceOnSimulator, InvalidConfigRefusedAndOldKept) {
+  const auto dir = temp_dir();
+  SimWorldOptions wo;
+  wo.sim.duration_s = 30.0;
+  wo.sim.camera.width = 160;
+  wo.sim.camera.height = 120;
+  wo.sim.camera.fx = wo.sim.camera.fy = 100.0;
+  wo.sim.camera.cx = 79.5;
+  wo.sim.camera.cy = 59.5;
+  wo.sim.imu_rate_hz = 200.0;
+  auto world = SimWorld::create(wo);
+  ASSERT_TRUE(world);
+  auto rig = SimFcRig::start(mavlink::SimFcOptions{}, **world);
+  ASSERT_TRUE(rig);
+  Config config;
+  config.mode = Mode::kOpticalFlow;
+  config.mavlink.url = (*rig)->companion_url();
+  config.camera.width = 160;
+  config.camera.height = 120;
+  config.data_dir = dir.string();
+  const auto cfg_path = dir / "vision-nav.yaml";
+  ASSERT_TRUE(write_file_atomic(cfg_path, to_yaml(config)));
+  ServiceOptions so;
+  so.config_path = cfg_path;
+  so.sources = (*world)->sources_factory();
+  so.skip_profile_gate = true;
+  so.http = false;
+  so.sd_notify = false;
+  Service service(so);
+  ASSERT_TRUE(service.start());
+  // iNav cannot take VIO: refused naming the field, old config kept.
+  Config bad = config;
+  bad.firmware = Firmware::kInav;
+  bad.mode = Mode::kVio;
+  auto r = service.apply_config(bad);
+  ASSERT_FALSE(r);
+  EXPECT_NE(r.error().message.find("old config kept"), std::string::npos) << r.error().message;
+  EXPECT_NE(service.config_yaml().find("optical_flow"), std::string::npos);
+  // A broken file on SIGHUP-reload is refused too; a good one swaps the estimator live.
+  ASSERT_TRUE(write_file_atomic(cfg_path, "mode: [broken\n"));
+  EXPECT_FALSE(service.reload());
+  EXPECT_EQ(service.running_mode(), Mode::kOpticalFlow);
+  Config degraded = config;
+  degraded.mode = Mode::kOpticalFlowDegraded;
+  ASSERT_TRUE(write_file_atomic(cfg_path, to_yaml(degraded)));
+  ASSERT_TRUE(service.reload());
+  EXPECT_TRUE(wait_for([&] { return service.running_mode() == Mode::kOpticalFlowDegraded; }, 5s));
+  service.stop();
+  (*rig)->stop();
+  std::filesystem::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace vn::app
