@@ -61,7 +61,8 @@ enum class EstimatorState { kOff, kInit, kConverging, kConverged, kDegraded, kFa
 /// Wire name of a state ("off", "init", ...).
 std::string_view to_string(EstimatorState state);
 
-/// Flow half of an estimator output; rates and angles about the body axes (DESIGN §6 signs).
+/// Flow half of an estimator output, in the autopilot's body FRD sensor axes (x forward, y
+/// right) with DESIGN §6 signs; integrated gyro is NaN when the gyro was stale (never old data).
 struct FlowOutput {
   double flow_rate_x{0.0};            ///< [rad/s] uncompensated optical rate about body x
   double flow_rate_y{0.0};            ///< [rad/s] about body y
@@ -73,7 +74,7 @@ struct FlowOutput {
   double integrated_zgyro{0.0};       ///< [rad]
   int64_t integration_time_us{0};     ///< real span of the window [us]
   int flow_quality{0};                ///< 0 invalid … 255 excellent
-  double flow_distance_m{-1.0};       ///< height used [m], negative = unknown
+  double flow_distance_m{-1.0};       ///< camera-to-ground along the optical axis [m], negative = unknown
   ScaleSourceKind flow_scale_source{ScaleSourceKind::kStatic};  ///< origin of the height
   double flow_dx_px{0.0};             ///< mean image motion over the window [px], for logs
   double flow_dy_px{0.0};             ///< [px]
