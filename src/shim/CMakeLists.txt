@@ -2,7 +2,7 @@
 # client; linked by the service and by every engine binary.
 vn_module(engine_sdk
   SOURCES ipc.cpp channel.cpp frame_ring.cpp engine_sdk.cpp
-  DEPS vn_core msgpackc-cxx fmt::fmt tl::expected rt)
+  DEPS msgpackc-cxx fmt::fmt tl::expected rt)
 set_target_properties(vn_engine_sdk PROPERTIES OUTPUT_NAME vision-nav-engine-sdk)
 install(TARGETS vn_engine_sdk ARCHIVE DESTINATION lib)
 install(FILES ipc.hpp channel.hpp frame_ring.hpp engine_sdk.hpp DESTINATION include/vision-nav/shim)
