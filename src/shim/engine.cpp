@@ -10,6 +10,7 @@
 #include <atomic>
 #include <chrono>
 #include <cstring>
+#include <system_error>
 #include <thread>
 
 extern char** environ;  // NOLINT: POSIX, for posix_spawn
@@ -142,7 +143,8 @@ Result<Config> make_config(const CameraCalibration& calibration, double imu_rate
   const Mat4 T_cam_imu = calibration.T_body_cam.inverse().matrix();
   for (int r = 0; r < 4; ++r) {
     for (int col = 0; col < 4; ++col)
-      c.T_cam_imu[static_cast<std::size_t>(r * 4 + col)] = T_cam_imu(r, col);
+      c.T_cam_imu[static_cast<std::size_t>(r) * 4 + static_cast<std::size_t>(col)] =
+          T_cam_imu(r, col);
   }
   c.timeshift_cam_imu_s = calibration.timeshift_cam_imu_s;
   c.imu_rate_hz = imu_rate_hz;
@@ -198,6 +200,7 @@ Status EngineSupervisor::spawn() {
   std::vector<std::string> args{binary_.string(), "--socket", socket_path_,  "--shm",  shm_name_,
                                 "--slot-count",   slot_count, "--slot-size", slot_size};
   std::vector<char*> argv;
+  argv.reserve(args.size() + 1);
   for (auto& a : args) argv.push_back(a.data());
   argv.push_back(nullptr);
   pid_t pid = -1;
@@ -205,7 +208,7 @@ Status EngineSupervisor::spawn() {
   spawn_ns_ = clock_.now_ns();
   if (rc != 0) {
     return fail(ErrorCode::kIo, "engine {}: posix_spawn {}: {}", entry_.id, binary_.string(),
-                std::strerror(rc));
+                std::error_code(rc, std::generic_category()).message());
   }
   pid_ = pid;
   if (spawned_once_) ++reset_counter_;

@@ -111,12 +111,20 @@ Status EngineClient::send_log(const std::string& level, const std::string& msg) 
 uint64_t current_rss_kb() {
   std::FILE* f = std::fopen("/proc/self/statm", "r");
   if (f == nullptr) return 0;
-  unsigned long long size = 0, resident = 0;
-  const int n = std::fscanf(f, "%llu %llu", &size, &resident);
+  char line[128] = {};
+  const bool got = std::fgets(line, sizeof line, f) != nullptr;
   std::fclose(f);
-  if (n != 2) return 0;
+  if (!got) return 0;
+  // statm: "size resident shared ..." in pages.
+  const std::string_view text(line);
+  const auto space = text.find(' ');
+  if (space == std::string_view::npos) return 0;
+  const std::string_view rest = text.substr(space + 1);
+  uint64_t resident = 0;
+  auto [p, ec] = std::from_chars(rest.data(), rest.data() + rest.size(), resident);
+  if (ec != std::errc()) return 0;
   const long page = ::sysconf(_SC_PAGESIZE);
-  return resident * static_cast<unsigned long long>(page > 0 ? page : 4096) / 1024u;
+  return resident * static_cast<uint64_t>(page > 0 ? page : 4096) / 1024u;
 }
 
 }  // namespace vn::shim

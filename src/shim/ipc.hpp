@@ -19,7 +19,7 @@ namespace vn::shim {
 /// The only protocol version this code speaks.
 inline constexpr int64_t kProtocolVersion = 1;
 /// Largest accepted message body [bytes]; bigger ones are refused on send and receive.
-inline constexpr std::size_t kMaxMessageBytes = 4u * 1024u * 1024u;
+inline constexpr std::size_t kMaxMessageBytes = std::size_t{4} * 1024 * 1024;
 
 /// Pixel formats of frame_ready / the frame ring (wire values).
 enum class PixelFormat : uint32_t { kGray8 = 0, kNv12 = 1, kRgb8 = 2 };
