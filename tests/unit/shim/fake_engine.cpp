@@ -1,7 +1,7 @@
 // A test engine built on the SDK that the supervisor tests spawn. VN_FAKE_ENGINE_MODE picks its
 // behaviour: good | crash (exit after VN_FAKE_ENGINE_N frames) | hang (handshake, then silence)
 // | silent (connect, never say hello) | bad_version (hello with protocol 2) | garbage (valid
-// handshake, then malformed messages between alives).
+// handshake, then malformed messages between alives) | flood (poses as fast as the socket takes).
 #include <unistd.h>
 
 #include <chrono>
@@ -50,6 +50,15 @@ int main(int argc, char** argv) {
     return 2;
   }
   if (mode == "hang") sleep_forever();
+  if (mode == "flood") {
+    vn::shim::Pose p;
+    p.state = "converging";
+    for (int64_t i = 0;; ++i) {
+      p.ts_us = i;
+      (void)client->send_pose(p);  // socket-full errors ignored: keep pushing
+      if (i % 256 == 0) (void)client->send_alive(now_us(), 0);
+    }
+  }
   uint32_t imu_count = 0;
   long frames = 0;
   int64_t last_alive_us = 0;

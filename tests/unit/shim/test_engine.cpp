@@ -325,6 +325,25 @@ TEST_F(EngineTest, GarbageFromEngineIsDroppedAndServiceKeepsRunning) {
   EXPECT_EQ(sup.reset_counter(), 0u);
 }
 
+TEST_F(EngineTest, FloodingEngineIsBoundedPerTickAndQueueIsCapped) {
+  set_mode("flood");
+  auto o = install.options();
+  o.max_queued_poses = 16;
+  EngineSupervisor sup(entry, o, clock);
+  ASSERT_TRUE(sup.start(test_config()));
+  ASSERT_TRUE(pump_until(sup, [&] { return sup.state() == EngineState::kRunning; }));
+  std::vector<Pose> poses;
+  ASSERT_TRUE(pump_until(sup, [&] {
+    poses = sup.drain_poses();
+    return poses.size() == 16;  // the flood fills the queue within one tick
+  }));
+  for (std::size_t i = 1; i < poses.size(); ++i) {
+    EXPECT_GT(poses[i].ts_us, poses[i - 1].ts_us);  // newest kept, in order
+  }
+  EXPECT_EQ(sup.state(), EngineState::kRunning);
+  EXPECT_GT(sup.alive_count(), 0u);
+}
+
 TEST_F(EngineTest, StartRefusesBinaryOutsideTheInstall) {
   EngineSupervisor sup(EngineEntry{"x", "vision-nav-openvins"}, install.options(), clock);
   auto s = sup.start(test_config());
