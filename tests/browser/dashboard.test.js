@@ -95,7 +95,8 @@ before(async () => {
 
 after(async () => {
   if (browser) await browser.close();
-  if (fx) await fx.close();
+  // A clean exit also means no sanitizer report from the fixture (ASan builds).
+  if (fx) assert.equal(await fx.close(), 0);
 });
 
 const textOf = (sel) => page.textContent(sel);

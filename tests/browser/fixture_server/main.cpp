@@ -311,6 +311,9 @@ int main(int argc, char** argv) {
     if (cmd == "quit") {
       break;
     } else if (cmd == "stop") {
+      // EventBus::unsubscribe does not wait for a handler already running in another thread;
+      // holding the ticker's lock keeps its publish from running into a destroyed HttpApi.
+      std::lock_guard lock(tick_mutex);
       if (api) api->stop();
       api.reset();
       reply = "ok stopped";
@@ -345,7 +348,10 @@ int main(int argc, char** argv) {
     std::fflush(stdout);
   }
 
-  running.store(false);
+  {
+    std::lock_guard lock(tick_mutex);
+    running.store(false);
+  }
   tick_cv.notify_all();
   ticker.join();
   if (api) api->stop();
