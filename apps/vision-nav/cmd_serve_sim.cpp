@@ -26,6 +26,7 @@ Command add_serve_sim(CLI::App& root) {
     std::string token;
     std::string web_root;
     std::string trajectory{"figure8"};
+    double fps{15.0};
   };
   auto o = std::make_shared<Opts>();
   auto* cmd = root.add_subcommand(
@@ -43,6 +44,8 @@ Command add_serve_sim(CLI::App& root) {
   cmd->add_option("--token", o->token, "bearer token for mutating API calls");
   cmd->add_option("--web-root", o->web_root, "dashboard files to serve at /");
   cmd->add_option("--trajectory", o->trajectory, "simulated trajectory")->capture_default_str();
+  cmd->add_option("--fps", o->fps, "simulated camera rate [Hz]; the renderer must keep real time")
+      ->capture_default_str();
   return {cmd, [o] {
             vn::Config config;
             if (!o->config.empty()) {
@@ -67,6 +70,14 @@ Command add_serve_sim(CLI::App& root) {
             vn::app::SimWorldOptions wo;
             wo.sim.trajectory = o->trajectory;
             wo.sim.duration_s = o->duration_s;
+            // 320x240: the renderer keeps real time on a small companion-class CPU at this size
+            // (at 640x480 a loaded 2-core machine falls seconds behind and every sample is stale).
+            wo.sim.camera.width = 320;
+            wo.sim.camera.height = 240;
+            wo.sim.camera.fx = wo.sim.camera.fy = 200.0;
+            wo.sim.camera.cx = 159.5;
+            wo.sim.camera.cy = 119.5;
+            wo.sim.camera_fps = o->fps;
             config.camera.width = wo.sim.camera.width;
             config.camera.height = wo.sim.camera.height;
             config.camera.fps = wo.sim.camera_fps;

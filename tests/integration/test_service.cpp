@@ -83,7 +83,7 @@ TEST(ServiceOnSimulator, FlowToSimulatedFcOverUdpThenRangefinderDies) {
   wo.sim.camera.fx = wo.sim.camera.fy = 200.0;
   wo.sim.camera.cx = 159.5;
   wo.sim.camera.cy = 119.5;
-  wo.sim.camera_fps = 30.0;
+  wo.sim.camera_fps = 20.0;  // the renderer must keep real time, also under sanitizers
   wo.sim.imu_rate_hz = 200.0;
   wo.lead_s = 1.0;
   auto world = SimWorld::create(wo);
@@ -192,8 +192,8 @@ TEST(ServiceOnSimulator, FlowToSimulatedFcOverUdpThenRangefinderDies) {
     ++compared;
   }
   const double rate = n / ns_to_s(w1 - w0);
-  EXPECT_GE(rate, 12.0) << n << " OPTICAL_FLOW in the window";
-  EXPECT_LE(rate, 23.0) << "ArduPilot takes at most ~22 Hz";
+  EXPECT_GE(rate, 10.0) << n << " OPTICAL_FLOW in the window";
+  EXPECT_LE(rate, 21.0) << "ArduPilot takes at most ~22 Hz";
   ASSERT_GE(compared, 10);
   const double rms = std::sqrt(sq_err / compared);
   EXPECT_LT(rms, 0.25) << "velocity implied by the FC's flow messages vs truth [m/s]";
