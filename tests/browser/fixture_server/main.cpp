@@ -246,7 +246,9 @@ struct Args {
 
 }  // namespace
 
-int main(int argc, char** argv) {
+namespace {
+
+int run(int argc, char** argv) {
   Args args;
   for (int i = 1; i + 1 < argc; i += 2) {
     const std::string k = argv[i];
@@ -356,4 +358,15 @@ int main(int argc, char** argv) {
   ticker.join();
   if (api) api->stop();
   return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  try {
+    return run(argc, argv);
+  } catch (const std::exception& e) {  // a bad --port or similar: a test tool, not a service
+    std::fprintf(stderr, "dashboard_fixture_server: %s\n", e.what());
+    return 2;
+  }
 }
