@@ -75,7 +75,7 @@ async function startFixture() {
     if (!r.startsWith('ok')) throw new Error(`fixture refused '${line}': ${r}`);
     return r;
   };
-  return { port: Number(m[1]), cmd, close: async () => { child.stdin.end('quit\n'); await exited; } };
+  return { port: Number(m[1]), cmd, close: async () => { child.stdin.end('quit\n'); return exited; } };
 }
 
 let fx;
