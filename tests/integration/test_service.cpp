@@ -11,6 +11,7 @@
 #include <cmath>
 #include <filesystem>
 #include <nlohmann/json.hpp>
+#include <opencv2/core/utility.hpp>
 #include <thread>
 
 #include "app/service.hpp"
@@ -27,6 +28,13 @@ namespace {
 
 using namespace std::chrono_literals;
 constexpr uint8_t kFlowComp = 198;
+
+// OpenCV's parallel_for_ runs on TBB's pool, whose synchronisation ThreadSanitizer cannot see
+// (reports inside cv::ParallelLoopBodyLambdaWrapper). The simulator renders serially here.
+const bool kSerialOpenCv = [] {
+  cv::setNumThreads(0);
+  return true;
+}();
 
 std::filesystem::path temp_dir() {
   std::string tmpl = (std::filesystem::temp_directory_path() / "vn_service_XXXXXX").string();
@@ -78,11 +86,12 @@ TEST(ServiceOnSimulator, FlowToSimulatedFcOverUdpThenRangefinderDies) {
   wo.sim.trajectory = "figure8";
   wo.sim.duration_s = 60.0;  // longer than the test: the service is stopped before the end
   wo.sim.speed_m_s = 0.8;
-  wo.sim.camera.width = 320;
-  wo.sim.camera.height = 240;
-  wo.sim.camera.fx = wo.sim.camera.fy = 200.0;
-  wo.sim.camera.cx = 159.5;
-  wo.sim.camera.cy = 119.5;
+  // Small frames: the renderer has to keep real time, also under ThreadSanitizer.
+  wo.sim.camera.width = 160;
+  wo.sim.camera.height = 120;
+  wo.sim.camera.fx = wo.sim.camera.fy = 100.0;
+  wo.sim.camera.cx = 79.5;
+  wo.sim.camera.cy = 59.5;
   wo.sim.camera_fps = 20.0;  // the renderer must keep real time, also under sanitizers
   wo.sim.imu_rate_hz = 200.0;
   wo.lead_s = 1.0;
@@ -98,8 +107,8 @@ TEST(ServiceOnSimulator, FlowToSimulatedFcOverUdpThenRangefinderDies) {
   config.mode = Mode::kOpticalFlow;
   config.firmware = Firmware::kArdupilot;
   config.mavlink.url = (*rig)->companion_url();
-  config.camera.width = 320;
-  config.camera.height = 240;
+  config.camera.width = 160;
+  config.camera.height = 120;
   config.output_rate_hz = 20.0;
   config.data_dir = dir.string();
 
