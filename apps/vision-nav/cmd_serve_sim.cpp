@@ -118,7 +118,7 @@ Command add_serve_sim(CLI::App& root) {
             }
             std::cout << "vision-nav serve-sim: " << o->mode << " on " << o->firmware << " via "
                       << config.mavlink.url << ", API http://127.0.0.1:" << service.http_port()
-                      << "/api/v1/health, data " << config.data_dir << "\n";
+                      << "/api/v1/health, data " << config.data_dir << std::endl;  // flushed: scripts wait for it
             const int64_t end_ns = (*world)->end_ns();
             const int rc = service.run_until_signal(
                 [&] { return vn::MonotonicClock::instance().now_ns() > end_ns; });

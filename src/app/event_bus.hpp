@@ -3,7 +3,9 @@
 // handlers run synchronously but must be quick (queue and return); the HTTP event stream keeps
 // a bounded queue per client.
 
+#include <condition_variable>
 #include <cstdint>
+#include <memory>
 #include <functional>
 #include <mutex>
 #include <nlohmann/json.hpp>
@@ -45,7 +47,8 @@ class EventBus {
   using Handler = std::function<void(const Event&)>;
   /// Subscribes to one topic, or to all when `topic` is empty; returns an id for unsubscribe.
   int subscribe(std::optional<Topic> topic, Handler handler);
-  /// Removes a subscription; safe to call from any thread, including inside a handler of another.
+  /// Removes a subscription. When it returns, the handler is not running on any other thread and
+  /// will not be called again, so its captures may be destroyed. A handler may unsubscribe itself.
   void unsubscribe(int id);
   /// Delivers `event` to every matching subscriber (in the publisher's thread).
   void publish(const Event& event);
@@ -53,10 +56,18 @@ class EventBus {
   [[nodiscard]] int64_t published() const;
 
  private:
+  // Per-subscription state shared with in-flight publishes, so unsubscribe can wait for them.
+  struct SubState {
+    Handler handler;
+    std::mutex mutex;
+    std::condition_variable idle;
+    int active{0};
+    bool removed{false};
+  };
   struct Sub {
     int id;
     std::optional<Topic> topic;
-    std::shared_ptr<Handler> handler;
+    std::shared_ptr<SubState> state;
   };
   mutable std::mutex mutex_;
   std::vector<Sub> subs_;

@@ -72,3 +72,41 @@ TEST(EventBus, ConcurrentPublishAndSubscribe) {
 
 }  // namespace
 }  // namespace vn::app
+
+namespace vn::app {
+namespace {
+
+// After unsubscribe returns the handler is not running anywhere, so its captures may die.
+TEST(EventBus, UnsubscribeWaitsForARunningHandler) {
+  EventBus bus;
+  std::atomic<bool> entered{false};
+  std::atomic<bool> release{false};
+  std::atomic<bool> finished{false};
+  const int id = bus.subscribe(Topic::kLog, [&](const Event&) {
+    entered = true;
+    while (!release) std::this_thread::yield();
+    finished = true;
+  });
+  std::thread publisher([&] { bus.publish({Topic::kLog, {}, 0}); });
+  while (!entered) std::this_thread::yield();
+  std::atomic<bool> unsubscribed{false};
+  std::thread remover([&] {
+    bus.unsubscribe(id);
+    unsubscribed = true;
+  });
+  // The remover must still be waiting: the handler has not finished.
+  for (int i = 0; i < 1000; ++i) std::this_thread::yield();
+  EXPECT_FALSE(unsubscribed.load());
+  release = true;
+  remover.join();
+  publisher.join();
+  EXPECT_TRUE(finished.load());
+  EXPECT_TRUE(unsubscribed.load());
+  int calls = 0;
+  bus.subscribe(Topic::kLog, [&](const Event&) { ++calls; });
+  bus.publish({Topic::kLog, {}, 0});
+  EXPECT_EQ(calls, 1);  // the removed handler was not called again (it would hang on `release`)
+}
+
+}  // namespace
+}  // namespace vn::app
