@@ -16,15 +16,17 @@ constexpr size_t kMaxPayload = 1024;
 }  // namespace
 
 std::vector<uint8_t> encode(const Frame& frame) {
-  std::vector<uint8_t> out = {'$',
-                              'X',
-                              static_cast<uint8_t>(frame.direction),
-                              frame.flag,
-                              static_cast<uint8_t>(frame.cmd & 0xFF),
-                              static_cast<uint8_t>(frame.cmd >> 8),
-                              static_cast<uint8_t>(frame.payload.size() & 0xFF),
-                              static_cast<uint8_t>(frame.payload.size() >> 8)};
-  out.insert(out.end(), frame.payload.begin(), frame.payload.end());
+  // Reserved up front and appended: GCC 12 at -O1 with TSan reports a false -Warray-bounds on
+  // insert() after an initializer-list construction.
+  std::vector<uint8_t> out;
+  out.reserve(kHeaderLen + frame.payload.size() + 1);
+  for (const uint8_t b : {static_cast<uint8_t>('$'), static_cast<uint8_t>('X'), static_cast<uint8_t>(frame.direction),
+                          frame.flag, static_cast<uint8_t>(frame.cmd & 0xFF), static_cast<uint8_t>(frame.cmd >> 8),
+                          static_cast<uint8_t>(frame.payload.size() & 0xFF),
+                          static_cast<uint8_t>(frame.payload.size() >> 8)}) {
+    out.push_back(b);
+  }
+  for (const uint8_t b : frame.payload) out.push_back(b);
   out.push_back(crc8_dvb_s2(std::span<const uint8_t>(out).subspan(3)));
   return out;
 }
