@@ -7,6 +7,7 @@
 #include <sys/socket.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cmath>
 #include <numbers>
@@ -113,7 +114,14 @@ TEST(SimFcEndToEnd, TelemetryInTimesyncAlignedFlowOutOverUdp) {
         ++flows_sent;
       }
     }
-    if (flows_sent >= 5 && rig.fc->received_of<OpticalFlow>().size() >= 5 && imu_count > 5) break;
+    // A heartbeat sent before the link opened can be dropped as stale on a loaded machine; the
+    // next one comes a second later, so wait for one rather than assume the first arrived.
+    const auto hbs = rig.fc->received_of<Heartbeat>();
+    const bool hb_seen =
+        std::any_of(hbs.begin(), hbs.end(), [](const auto& p) { return p.first.compid == 198; });
+    if (flows_sent >= 5 && rig.fc->received_of<OpticalFlow>().size() >= 5 && imu_count > 5 &&
+        hb_seen)
+      break;
     std::this_thread::sleep_for(std::chrono::milliseconds(10));
   }
   ASSERT_TRUE(rig.router->time_map().valid);
@@ -126,9 +134,11 @@ TEST(SimFcEndToEnd, TelemetryInTimesyncAlignedFlowOutOverUdp) {
   for (const auto& [frame, of] : flows) {
     EXPECT_EQ(frame.compid, 198);
     EXPECT_EQ(frame.sysid, 1);
-    const auto k = static_cast<size_t>(std::lround((static_cast<double>(of.flow_rate_x_rad_s) - 0.25) / 0.01));
+    const auto k =
+        static_cast<size_t>(std::lround((static_cast<double>(of.flow_rate_x_rad_s) - 0.25) / 0.01));
     ASSERT_LT(k, sent_t.size());
-    EXPECT_NEAR(static_cast<double>(of.flow_rate_x_rad_s), 0.25 + 0.01 * static_cast<double>(k), 1e-6);
+    EXPECT_NEAR(static_cast<double>(of.flow_rate_x_rad_s), 0.25 + 0.01 * static_cast<double>(k),
+                1e-6);
     EXPECT_FLOAT_EQ(of.flow_rate_y_rad_s, -0.5f);
     // Stamped with the FC time of the measurement (offset error ≤ half the 20 ms RTT limit).
     EXPECT_NEAR(static_cast<double>(of.time_usec),
