@@ -7,6 +7,7 @@
 #include <thread>
 
 #include "estimators/registry.hpp"
+#include "sim/calibration.hpp"
 
 namespace vn::app {
 namespace {
@@ -14,19 +15,9 @@ namespace {
 estimators::EstimatorParams params_from(const SimRunOptions& o, const sim::Simulator& simulator) {
   estimators::EstimatorParams p;
   p.config = o.config;
-  const auto& k = simulator.camera();
-  p.camera.width = k.width;
-  p.camera.height = k.height;
-  p.camera.fx = k.fx;
-  p.camera.fy = k.fy;
-  p.camera.cx = k.cx;
-  p.camera.cy = k.cy;
-  p.camera.model = DistortionModel::kRadtan;
-  p.camera.distortion = k.radtan;
-  p.camera.T_body_cam = simulator.T_body_cam();
-  // The simulator knows its true offset; an estimator run here gets it as a perfect calibration.
-  p.camera.timeshift_cam_imu_s = o.sim.timeshift_cam_imu_s;
-  p.camera.placeholder = false;
+  // The simulator knows its true mount and offset: an estimator run here gets a perfect
+  // calibration.
+  p.camera = sim::calibration_of(simulator.options());
   return p;
 }
 
@@ -46,10 +37,12 @@ std::optional<Vec2> flow_velocity_frd_m_s(const FlowOutput& f) {
   if (f.flow_distance_m <= 0.0 || f.integration_time_us <= 0) return std::nullopt;
   const double dt_s = static_cast<double>(f.integration_time_us) * 1e-6;
   const double h = f.flow_distance_m;
-  return Vec2(h * (f.integrated_y - f.integrated_ygyro) / dt_s, -h * (f.integrated_x - f.integrated_xgyro) / dt_s);
+  return Vec2(h * (f.integrated_y - f.integrated_ygyro) / dt_s,
+              -h * (f.integrated_x - f.integrated_xgyro) / dt_s);
 }
 
-Result<SimSummary> run_sim(const SimRunOptions& o, const std::function<void(const SimStatus&)>& on_status) {
+Result<SimSummary> run_sim(const SimRunOptions& o,
+                           const std::function<void(const SimStatus&)>& on_status) {
   auto created = sim::Simulator::create(o.sim);
   if (!created) return tl::unexpected(created.error());
   sim::Simulator& simulator = *created;
@@ -93,7 +86,8 @@ Result<SimSummary> run_sim(const SimRunOptions& o, const std::function<void(cons
     // Sensor samples covering the frame go in first, as the pipeline delivers them: the frame
     // shows IMU time t_cam + shift, and the aligner interpolates, so include two IMU periods past.
     const int64_t imu_margin_ns = 2 * s_to_ns(1.0 / o.sim.imu_rate_hz);
-    for (const auto& imu : simulator.imu_until(t_frame_ns + std::max<int64_t>(0, shift_ns) + imu_margin_ns)) {
+    for (const auto& imu :
+         simulator.imu_until(t_frame_ns + std::max<int64_t>(0, shift_ns) + imu_margin_ns)) {
       est->add_imu(imu);
       ++s.imu_samples;
     }
@@ -136,7 +130,8 @@ Result<SimSummary> run_sim(const SimRunOptions& o, const std::function<void(cons
     s.duration_s = ns_to_s(t_frame_ns - start_ns);
     if (t_frame_ns >= next_status_ns) {
       status.t_s = s.duration_s;
-      status.output_rate_hz = static_cast<double>(s.outputs - outputs_at_last_status) / o.status_interval_s;
+      status.output_rate_hz =
+          static_cast<double>(s.outputs - outputs_at_last_status) / o.status_interval_s;
       outputs_at_last_status = s.outputs;
       if (on_status) on_status(status);
       next_status_ns += status_every_ns;
@@ -156,14 +151,18 @@ Result<SimSummary> run_sim(const SimRunOptions& o, const std::function<void(cons
 }
 
 std::string format_status(const SimStatus& st) {
-  const std::string err = st.velocity_error_m_s ? fmt::format("{:.3f} m/s", *st.velocity_error_m_s) : "n/a";
-  return fmt::format("t={:6.1f}s  est={}  state={:<10} quality={:3d}  features={:3d}  rate={:5.1f} Hz  vel_err={}",
-                     st.t_s, st.estimator_id, to_string(st.state), st.flow_quality, st.feature_count,
-                     st.output_rate_hz, err);
+  const std::string err =
+      st.velocity_error_m_s ? fmt::format("{:.3f} m/s", *st.velocity_error_m_s) : "n/a";
+  return fmt::format(
+      "t={:6.1f}s  est={}  state={:<10} quality={:3d}  features={:3d}  rate={:5.1f} Hz  vel_err={}",
+      st.t_s, st.estimator_id, to_string(st.state), st.flow_quality, st.feature_count,
+      st.output_rate_hz, err);
 }
 
 std::string format_summary(const SimSummary& s) {
-  const auto opt = [](const std::optional<double>& v) { return v ? fmt::format("{:.4f} m/s", *v) : "n/a"; };
+  const auto opt = [](const std::optional<double>& v) {
+    return v ? fmt::format("{:.4f} m/s", *v) : "n/a";
+  };
   const double valid_pct = s.flow_outputs > 0 ? 100.0 * static_cast<double>(s.valid_flow_outputs) /
                                                     static_cast<double>(s.flow_outputs)
                                               : 0.0;
@@ -173,9 +172,9 @@ std::string format_summary(const SimSummary& s) {
       "  outputs:     {} ({} flow, {} valid = {:.1f}%), mean flow quality {:.1f}\n"
       "  velocity:    RMS error {}, max error {}\n"
       "  cost/frame:  render {:.2f} ms, estimator {:.2f} ms (max {:.2f} ms)",
-      s.mode, s.estimator_id, s.duration_s, s.frames, s.imu_samples, s.range_readings, s.outputs, s.flow_outputs,
-      s.valid_flow_outputs, valid_pct, s.mean_flow_quality, opt(s.velocity_rms_m_s), opt(s.velocity_max_m_s),
-      s.mean_render_ms, s.mean_estimator_ms, s.max_estimator_ms);
+      s.mode, s.estimator_id, s.duration_s, s.frames, s.imu_samples, s.range_readings, s.outputs,
+      s.flow_outputs, s.valid_flow_outputs, valid_pct, s.mean_flow_quality, opt(s.velocity_rms_m_s),
+      opt(s.velocity_max_m_s), s.mean_render_ms, s.mean_estimator_ms, s.max_estimator_ms);
 }
 
 std::string summary_json(const SimSummary& s) {
@@ -190,8 +189,10 @@ std::string summary_json(const SimSummary& s) {
   j["flowOutputs"] = s.flow_outputs;
   j["validFlowOutputs"] = s.valid_flow_outputs;
   j["meanFlowQuality"] = s.mean_flow_quality;
-  j["velocityRmsMS"] = s.velocity_rms_m_s ? nlohmann::json(*s.velocity_rms_m_s) : nlohmann::json(nullptr);
-  j["velocityMaxMS"] = s.velocity_max_m_s ? nlohmann::json(*s.velocity_max_m_s) : nlohmann::json(nullptr);
+  j["velocityRmsMS"] =
+      s.velocity_rms_m_s ? nlohmann::json(*s.velocity_rms_m_s) : nlohmann::json(nullptr);
+  j["velocityMaxMS"] =
+      s.velocity_max_m_s ? nlohmann::json(*s.velocity_max_m_s) : nlohmann::json(nullptr);
   j["meanRenderMs"] = s.mean_render_ms;
   j["meanEstimatorMs"] = s.mean_estimator_ms;
   j["maxEstimatorMs"] = s.max_estimator_ms;

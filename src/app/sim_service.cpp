@@ -10,6 +10,7 @@
 
 #include "capture_sim/sim_source.hpp"
 #include "mavlink/link.hpp"
+#include "sim/calibration.hpp"
 
 namespace vn::app {
 namespace {
@@ -92,20 +93,7 @@ int64_t SimWorld::end_ns() const {
 }
 
 CameraCalibration SimWorld::calibration() const {
-  const auto& k = options_.sim.camera;
-  CameraCalibration c;
-  c.width = k.width;
-  c.height = k.height;
-  c.fx = k.fx;
-  c.fy = k.fy;
-  c.cx = k.cx;
-  c.cy = k.cy;
-  c.model = DistortionModel::kRadtan;
-  c.distortion = k.radtan;
-  c.T_body_cam = options_.sim.T_body_cam;
-  c.timeshift_cam_imu_s = options_.sim.timeshift_cam_imu_s;
-  c.placeholder = false;
-  return c;
+  return sim::calibration_of(options_.sim);
 }
 
 SourcesFactory SimWorld::sources_factory() {

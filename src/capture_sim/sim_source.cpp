@@ -2,6 +2,8 @@
 
 #include <fmt/format.h>
 
+#include "sim/calibration.hpp"
+
 namespace vn::capture {
 
 SimSource::SimSource(SimSourceOptions options) : options_(std::move(options)) {}
@@ -61,20 +63,7 @@ std::vector<RangeReading> SimSource::range_until(int64_t t_ns) {
 }
 
 CameraCalibration SimSource::calibration() const {
-  const sim::CameraIntrinsics& k = options_.sim.camera;
-  CameraCalibration c;
-  c.width = k.width;
-  c.height = k.height;
-  c.fx = k.fx;
-  c.fy = k.fy;
-  c.cx = k.cx;
-  c.cy = k.cy;
-  c.model = DistortionModel::kRadtan;
-  c.distortion = k.radtan;
-  c.T_body_cam = options_.sim.T_body_cam;
-  c.timeshift_cam_imu_s = options_.sim.timeshift_cam_imu_s;
-  c.placeholder = false;
-  return c;
+  return sim::calibration_of(options_.sim);
 }
 
 }  // namespace vn::capture

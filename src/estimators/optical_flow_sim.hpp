@@ -10,26 +10,14 @@
 #include "core/camera.hpp"
 #include "core/records.hpp"
 #include "estimators/optical_flow.hpp"
+#include "sim/calibration.hpp"
 #include "sim/simulator.hpp"
 
 namespace vn::estimators::simrun {
 
 /// The simulator's camera as a calibration (intrinsics, radtan, mount, time offset).
 inline CameraCalibration calibration_of(const sim::Simulator& s) {
-  const sim::CameraIntrinsics& k = s.camera();
-  CameraCalibration c;
-  c.width = k.width;
-  c.height = k.height;
-  c.fx = k.fx;
-  c.fy = k.fy;
-  c.cx = k.cx;
-  c.cy = k.cy;
-  c.model = DistortionModel::kRadtan;
-  c.distortion = k.radtan;
-  c.T_body_cam = s.T_body_cam();
-  c.timeshift_cam_imu_s = s.options().timeshift_cam_imu_s;
-  c.placeholder = false;
-  return c;
+  return sim::calibration_of(s.options());
 }
 
 /// Truth for one output window, in the output's axes (body FRD).
