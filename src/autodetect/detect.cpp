@@ -122,9 +122,9 @@ Status profile_allows_service(const ProfileInfo& profile) {
 
 namespace {
 
-void detect_cameras(const DetectOptions& o, const hal::VideoDeviceQuery& video, DetectReport& r) {
+void detect_cameras(const DetectOptions& o, hal::V4l2Device& video, DetectReport& r) {
   for (const auto& node : o.tree.list("/dev", "video")) {
-    auto caps = video.query_caps(o.tree.host_path(node).string());
+    auto caps = hal::query_caps(video, o.tree.host_path(node).string());
     if (!caps) {
       r.skipped_video.push_back(fmt::format("{}: {}", node, caps.error().message));
       continue;
@@ -205,6 +205,9 @@ void detect_i2c(const DetectOptions& o, const Clock& clock, DetectReport& r) {
         imu::Bmi088I2c bmi(**bus, clock, bo);
         if (bmi.probe()) {
           r.imu = ImuSourceKind::kBmi088I2c;
+          r.imu_device = bus_path;
+          r.imu_accel_addr = acc;
+          r.imu_gyro_addr = gyr;
           r.imu_detail = fmt::format("BMI088 on {}: accel chip id 0x1E at {}, gyro 0x0F at {}",
                                      bus_path, hex2(acc), hex2(gyr));
           break;
@@ -297,6 +300,22 @@ void suggest(const DetectOptions& o, DetectReport& r) {
 
 }  // namespace
 
+I2cOpener default_i2c_opener() {
+  return [](const std::string& path) -> Result<std::shared_ptr<hal::I2cBus>> {
+    auto bus = hal::LinuxI2cBus::open(path);
+    if (!bus) return tl::unexpected(bus.error());
+    return std::shared_ptr<hal::I2cBus>(std::move(*bus));
+  };
+}
+
+SerialPortOpener default_serial_opener() {
+  return [](const std::string& path, int baud) -> Result<std::unique_ptr<hal::SerialPort>> {
+    auto port = hal::TermiosSerialPort::open(path, {.baud = baud, .exclusive = true});
+    if (!port) return tl::unexpected(port.error());
+    return std::unique_ptr<hal::SerialPort>(std::move(*port));
+  };
+}
+
 Result<DetectReport> detect(const DetectOptions& options) {
   DetectOptions o = options;
   if (o.uart_listen_ms <= 0) {
@@ -310,22 +329,9 @@ Result<DetectReport> detect(const DetectOptions& options) {
       return std::string(v);
     };
   }
-  if (!o.video) o.video = std::make_shared<hal::LinuxVideoDeviceQuery>();
-  if (!o.open_i2c) {
-    o.open_i2c = [](const std::string& path) -> Result<std::shared_ptr<hal::I2cBus>> {
-      auto bus = hal::LinuxI2cBus::open(path);
-      if (!bus) return tl::unexpected(bus.error());
-      return std::shared_ptr<hal::I2cBus>(std::move(*bus));
-    };
-  }
-  if (!o.open_serial) {
-    o.open_serial = [](const std::string& path,
-                       int baud) -> Result<std::unique_ptr<hal::SerialPort>> {
-      auto port = hal::TermiosSerialPort::open(path, {.baud = baud, .exclusive = true});
-      if (!port) return tl::unexpected(port.error());
-      return std::unique_ptr<hal::SerialPort>(std::move(*port));
-    };
-  }
+  if (!o.video) o.video = hal::make_system_v4l2_device();
+  if (!o.open_i2c) o.open_i2c = default_i2c_opener();
+  if (!o.open_serial) o.open_serial = default_serial_opener();
   const Clock& clock = o.clock != nullptr ? *o.clock : MonotonicClock::instance();
 
   DetectReport r;
@@ -423,6 +429,7 @@ nlohmann::json to_json(const DetectReport& r) {
   j["imuSource"] = r.imu == ImuSourceKind::kAuto ? nlohmann::json(nullptr)
                                                  : nlohmann::json(std::string(to_string(r.imu)));
   j["imuDetail"] = r.imu_detail;
+  j["imuDevice"] = r.imu_device.empty() ? nlohmann::json(nullptr) : nlohmann::json(r.imu_device);
   j["fcSerialPort"] =
       r.fc_serial_port ? nlohmann::json(*r.fc_serial_port) : nlohmann::json(nullptr);
   j["uartProbed"] = r.uart_probed;

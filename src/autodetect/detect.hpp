@@ -54,6 +54,9 @@ struct DetectReport {
   RangefinderTopology rangefinder_topology{RangefinderTopology::kNone};  ///< companion/fc/both/none
   ImuSourceKind imu{ImuSourceKind::kAuto};    ///< bmi088_i2c, mavlink_raw_imu, or auto = none found
   std::string imu_detail;                     ///< what identified it
+  std::string imu_device;                     ///< bmi088_i2c: its bus ("/dev/i2c-1"), else ""
+  uint8_t imu_accel_addr{0};                  ///< bmi088_i2c: accelerometer address found
+  uint8_t imu_gyro_addr{0};                   ///< bmi088_i2c: gyroscope address found
   std::optional<std::string> fc_serial_port;  ///< the port excluded from probing
   std::vector<std::string> uart_probed;       ///< ports listened on
   std::vector<std::string> problems;          ///< non-fatal errors met while probing
@@ -67,20 +70,25 @@ using I2cOpener = std::function<Result<std::shared_ptr<hal::I2cBus>>(const std::
 using SerialPortOpener =
     std::function<Result<std::unique_ptr<hal::SerialPort>>(const std::string& host_path, int baud)>;
 
+/// The real i2c-dev opener (hal::LinuxI2cBus::open).
+I2cOpener default_i2c_opener();
+/// The real termios opener (exclusive access, raw).
+SerialPortOpener default_serial_opener();
+
 /// Inputs of detect(). Defaults probe the real system.
 struct DetectOptions {
   hal::DeviceTree tree{"/"};  ///< where /dev, /sys, /etc are
   std::function<std::optional<std::string>(const char*)>
-      getenv;                                          ///< environment (default ::getenv)
-  std::shared_ptr<const hal::VideoDeviceQuery> video;  ///< QUERYCAP (default the real ioctl)
-  I2cOpener open_i2c;                                  ///< default hal::LinuxI2cBus::open
-  SerialPortOpener open_serial;  ///< default hal::TermiosSerialPort::open (exclusive)
-  const Clock* clock{nullptr};   ///< for UART listening (default MonotonicClock)
-  std::string mavlink_url;       ///< the FC link; a serial: URL's port is never probed
-  bool probe_i2c{true};          ///< probe /dev/i2c-* buses
-  bool probe_uart{true};         ///< listen on serial ports for a TF-Luna
-  int tfluna_baud{115200};       ///< TF-Luna default rate
-  int uart_listen_ms{300};       ///< listen this long per port (TF-Luna streams at 100 Hz)
+      getenv;                              ///< environment (default ::getenv)
+  std::shared_ptr<hal::V4l2Device> video;  ///< the V4L2 seam for QUERYCAP (default real syscalls)
+  I2cOpener open_i2c;                      ///< default hal::LinuxI2cBus::open
+  SerialPortOpener open_serial;            ///< default hal::TermiosSerialPort::open (exclusive)
+  const Clock* clock{nullptr};             ///< for UART listening (default MonotonicClock)
+  std::string mavlink_url;                 ///< the FC link; a serial: URL's port is never probed
+  bool probe_i2c{true};                    ///< probe /dev/i2c-* buses
+  bool probe_uart{true};                   ///< listen on serial ports for a TF-Luna
+  int tfluna_baud{115200};                 ///< TF-Luna default rate
+  int uart_listen_ms{300};  ///< listen this long per port (TF-Luna streams at 100 Hz)
   std::optional<bool>
       fc_distance_sensor;      ///< the FC sends a downward DISTANCE_SENSOR (unknown if nullopt)
   std::optional<bool> fc_imu;  ///< the FC streams RAW_IMU / SCALED_IMU2 (unknown if nullopt)

@@ -12,10 +12,9 @@
 namespace vn::capture {
 namespace {
 
-// strerror_r (GNU form): strerror is not thread-safe and two cameras may fail at once.
+// strerror_r: strerror is not thread-safe and two cameras may fail at once.
 std::string err_text(int neg_errno) {
-  char buf[128];
-  return ::strerror_r(-neg_errno, buf, sizeof buf);
+  return hal::errno_text(neg_errno);
 }
 
 uint32_t fourcc_of(PixelFormat f) {
@@ -75,23 +74,22 @@ std::string fourcc_to_string(uint32_t fourcc) {
   return s;
 }
 
-Result<V4l2Probe> probe_v4l2(V4l2Device& device, const std::string& path) {
+Result<V4l2Probe> probe_v4l2(hal::V4l2Device& device, const std::string& path) {
   const int fd = device.open(path);
   if (fd < 0) {
     return fail(fd == -ENOENT ? ErrorCode::kNotFound : ErrorCode::kIo, "{}: cannot open: {}", path,
                 err_text(fd));
   }
-  V4l2Probe probe;
-  v4l2_capability cap{};
-  if (int r = device.ioctl(fd, VIDIOC_QUERYCAP, &cap); r != 0) {
+  auto caps = hal::query_caps(device, fd, path);
+  if (!caps) {
     device.close(fd);
-    return fail(ErrorCode::kIo, "{}: VIDIOC_QUERYCAP: {}", path, err_text(r));
+    return tl::unexpected(caps.error());
   }
-  probe.driver = cstr(cap.driver, sizeof cap.driver);
-  probe.card = cstr(cap.card, sizeof cap.card);
-  probe.bus_info = cstr(cap.bus_info, sizeof cap.bus_info);
-  probe.device_caps =
-      (cap.capabilities & V4L2_CAP_DEVICE_CAPS) != 0 ? cap.device_caps : cap.capabilities;
+  V4l2Probe probe;
+  probe.driver = caps->driver;
+  probe.card = caps->card;
+  probe.bus_info = caps->bus_info;
+  probe.device_caps = caps->capabilities;
   probe.video_capture = (probe.device_caps & V4L2_CAP_VIDEO_CAPTURE) != 0;
   probe.streaming = (probe.device_caps & V4L2_CAP_STREAMING) != 0;
   if (probe.video_capture) {
@@ -107,10 +105,10 @@ Result<V4l2Probe> probe_v4l2(V4l2Device& device, const std::string& path) {
   return probe;
 }
 
-V4l2Source::V4l2Source(V4l2Options options, std::unique_ptr<V4l2Device> device, const Clock* clock,
-                       Sleeper sleeper)
+V4l2Source::V4l2Source(V4l2Options options, std::unique_ptr<hal::V4l2Device> device,
+                       const Clock* clock, Sleeper sleeper)
     : options_(std::move(options)),
-      device_(device ? std::move(device) : make_system_v4l2_device()),
+      device_(device ? std::move(device) : hal::make_system_v4l2_device()),
       clock_(clock != nullptr ? clock : &MonotonicClock::instance()),
       sleeper_(sleeper ? std::move(sleeper) : Sleeper(default_sleep)),
       sequencer_(FrameSequencerOptions{options_.fps}) {
@@ -165,18 +163,14 @@ Status V4l2Source::open_device() {
 
 Status V4l2Source::negotiate() {
   const std::string& dev = options_.device;
-  v4l2_capability cap{};
-  if (int r = device_->ioctl(fd_, VIDIOC_QUERYCAP, &cap); r != 0) {
-    return fail(ErrorCode::kIo, "{}: VIDIOC_QUERYCAP: {}", dev, err_text(r));
-  }
-  const uint32_t caps =
-      (cap.capabilities & V4L2_CAP_DEVICE_CAPS) != 0 ? cap.device_caps : cap.capabilities;
+  auto node = hal::query_caps(*device_, fd_, dev);
+  if (!node) return tl::unexpected(node.error());
+  const uint32_t caps = node->capabilities;
   if ((caps & V4L2_CAP_VIDEO_CAPTURE) == 0) {
     return fail(ErrorCode::kUnavailable, "{}: not a video capture node (caps 0x{:08x})", dev, caps);
   }
   if ((caps & V4L2_CAP_STREAMING) == 0) {
-    return fail(ErrorCode::kUnavailable, "{}: driver '{}' has no streaming I/O", dev,
-                cstr(cap.driver, sizeof cap.driver));
+    return fail(ErrorCode::kUnavailable, "{}: driver '{}' has no streaming I/O", dev, node->driver);
   }
 
   std::vector<uint32_t> offered;
@@ -260,8 +254,7 @@ Status V4l2Source::negotiate() {
   f.fourcc = fourcc_to_string(pixfmt_);
   f.timestamp_source = format_.timestamp_source;  // refined by the first frame
   f.description = fmt::format("{} ({} '{}'): {} {}x{} @ {:.3g} Hz, {} mmap buffers", dev,
-                              cstr(cap.driver, sizeof cap.driver), cstr(cap.card, sizeof cap.card),
-                              f.fourcc, w, h, fps, options_.buffer_count);
+                              node->driver, node->card, f.fourcc, w, h, fps, options_.buffer_count);
   std::string warn;
   if (w != options_.width || h != options_.height) {
     warn += fmt::format("asked {}x{}, camera gives {}x{}. ", options_.width, options_.height, w, h);

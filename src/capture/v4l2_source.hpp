@@ -19,8 +19,8 @@
 
 #include "capture/base.hpp"
 #include "capture/convert.hpp"
-#include "capture/v4l2_device.hpp"
 #include "core/time.hpp"
+#include "hal/v4l2.hpp"
 
 namespace vn::capture {
 
@@ -53,7 +53,7 @@ struct V4l2Probe {
 };
 
 /// Opens `path`, runs QUERYCAP + ENUM_FMT, closes it again.
-Result<V4l2Probe> probe_v4l2(V4l2Device& device, const std::string& path);
+Result<V4l2Probe> probe_v4l2(hal::V4l2Device& device, const std::string& path);
 
 /// Four-character code as text ("YUYV"); non-printable bytes become '?'.
 std::string fourcc_to_string(uint32_t fourcc);
@@ -66,7 +66,7 @@ class V4l2Source final : public CameraSource {
 
   /// `device` defaults to the real syscalls; `clock` stamps drivers without monotonic stamps
   /// and paces reopen attempts.
-  explicit V4l2Source(V4l2Options options, std::unique_ptr<V4l2Device> device = nullptr,
+  explicit V4l2Source(V4l2Options options, std::unique_ptr<hal::V4l2Device> device = nullptr,
                       const Clock* clock = nullptr, Sleeper sleeper = {});
   ~V4l2Source() override;
 
@@ -104,7 +104,7 @@ class V4l2Source final : public CameraSource {
   Result<cv::Mat> convert(const Buffer& buffer, size_t bytesused);
 
   V4l2Options options_;
-  std::unique_ptr<V4l2Device> device_;
+  std::unique_ptr<hal::V4l2Device> device_;
   const Clock* clock_;
   Sleeper sleeper_;
   int fd_{-1};

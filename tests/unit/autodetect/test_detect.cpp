@@ -1,6 +1,6 @@
-// Autodetect against fake device trees: a temp dir with /dev, /sys, /etc; V4L2 answered through
-// the QUERYCAP seam; I2C buses are fake buses with chip models; serial ports are real ptys
-// linked into the fake /dev.
+// Autodetect against fake device trees: a temp dir with /dev, /sys, /etc; V4L2 nodes are
+// hal::FakeCamera models behind the one V4L2 seam (the same fake capture's tests stream from); I2C
+// buses are fake buses with chip models; serial ports are real ptys linked into the fake /dev.
 #include <fmt/ranges.h>
 #include <gtest/gtest.h>
 #include <poll.h>
@@ -12,6 +12,7 @@
 
 #include "autodetect/detect.hpp"
 #include "hal/fake_i2c_bus.hpp"
+#include "hal/fake_v4l2.hpp"
 #include "rangefinder/tfluna_uart.hpp"
 #include "unit/imu/bmi088_model.hpp"
 #include "unit/rangefinder/chip_models.hpp"
@@ -31,7 +32,7 @@ class DetectTest : public ::testing::Test {
     fs::remove_all(root_);
     fs::create_directories(root_ / "dev");
     fs::create_directories(root_ / "etc/ados");
-    video_ = std::make_shared<hal::FakeVideoDeviceQuery>();
+    video_ = std::make_shared<hal::FakeV4l2Device>();
   }
   void TearDown() override { fs::remove_all(root_); }
 
@@ -43,7 +44,7 @@ class DetectTest : public ::testing::Test {
   void add_video(const std::string& name, hal::VideoCaps caps, const std::string& sys_device_rel,
                  bool media = false) {
     touch("dev/" + name);
-    video_->set((root_ / "dev" / name).string(), std::move(caps));
+    video_->add_node((root_ / "dev" / name).string(), caps);
     fs::create_directories(root_ / sys_device_rel);
     if (media) fs::create_directories(root_ / sys_device_rel / "media0");
     fs::create_directories(root_ / "sys/class/video4linux" / name);
@@ -90,7 +91,7 @@ class DetectTest : public ::testing::Test {
 
   fs::path root_;
   std::error_code ec_;
-  std::shared_ptr<hal::FakeVideoDeviceQuery> video_;
+  std::shared_ptr<hal::FakeV4l2Device> video_;
   std::map<std::string, std::shared_ptr<hal::FakeI2cBus>> buses_;
   std::map<std::string, std::string> env_;
   std::vector<std::string> opened_;

@@ -1,4 +1,4 @@
-// V4L2 source through the fake device (tests/unit/capture/fake_v4l2.hpp): negotiation, mmap
+// V4L2 source through the fake device (hal/fake_v4l2.hpp): negotiation, mmap
 // streaming, conversions, timestamp rules, drops, controls, unplug and recovery. No real camera
 // is involved anywhere in this file.
 #include <gtest/gtest.h>
@@ -7,14 +7,14 @@
 #include <opencv2/core.hpp>
 
 #include "capture/v4l2_source.hpp"
-#include "fake_v4l2.hpp"
+#include "hal/fake_v4l2.hpp"
 
 namespace vn::capture {
 namespace {
 
-using testing::FakeCamera;
-using testing::FakeFormat;
-using testing::FakeV4l2Device;
+using hal::FakeCamera;
+using hal::FakeFormat;
+using hal::FakeV4l2Device;
 
 constexpr int64_t kT0 = 1000 * kNsPerSec;
 constexpr int64_t kPeriod = kNsPerSec / 30;

@@ -4,6 +4,7 @@
 #include <fstream>
 
 #include "hal/device_tree.hpp"
+#include "hal/fake_v4l2.hpp"
 #include "hal/v4l2.hpp"
 
 namespace vn::hal {
@@ -72,21 +73,37 @@ TEST_F(DeviceTreeTest, CanonicalFollowsSymlinksInsideRoot) {
   EXPECT_TRUE(tree.exists("/dev/serial0"));
 }
 
-TEST(FakeVideoDeviceQuery, UnknownNodeFailsLikeTheIoctl) {
-  FakeVideoDeviceQuery q;
-  q.set("/x/video0", VideoCaps{"uvcvideo", "Cam", "usb-1", kCapVideoCapture | kCapStreaming});
-  EXPECT_EQ(q.query_caps("/x/video0")->driver, "uvcvideo");
-  EXPECT_EQ(q.query_caps("/x/video1").error().code, ErrorCode::kIo);
+TEST(V4l2QueryCaps, AnswersFromTheFakeNodeAndFailsLikeTheKernelElsewhere) {
+  auto cam = std::make_shared<FakeCamera>();
+  cam->path = "/x/video0";
+  cam->driver = "uvcvideo";
+  cam->card = "Cam";
+  cam->bus_info = "usb-1";
+  cam->device_caps = kCapVideoCapture | kCapStreaming;
+  FakeV4l2Device dev(cam);
+  auto caps = query_caps(dev, "/x/video0");
+  ASSERT_TRUE(caps) << caps.error().describe();
+  EXPECT_EQ(caps->driver, "uvcvideo");
+  EXPECT_EQ(caps->card, "Cam");
+  EXPECT_EQ(caps->bus_info, "usb-1");
+  EXPECT_EQ(caps->capabilities, kCapVideoCapture | kCapStreaming);  // device_caps, not the union
+  EXPECT_EQ(cam->open_fds, 0);                                      // opened and closed again
+  EXPECT_EQ(query_caps(dev, "/x/video1").error().code, ErrorCode::kNotFound);
+  cam->unplug();
+  EXPECT_EQ(query_caps(dev, "/x/video0").error().code, ErrorCode::kNotFound);
 }
 
-TEST(LinuxVideoDeviceQuery, RegularFileIsNotAVideoNode) {
+TEST(V4l2QueryCaps, RealSyscallsOnARegularFileAreNotAVideoNode) {
   const fs::path p = fs::temp_directory_path() / "vn_not_a_video_node";
   std::ofstream(p) << "x";
-  LinuxVideoDeviceQuery q;
-  auto caps = q.query_caps(p.string());
+  auto dev = make_system_v4l2_device();
+  auto caps = query_caps(*dev, p.string());
   ASSERT_FALSE(caps);
   EXPECT_EQ(caps.error().code, ErrorCode::kIo);
+  EXPECT_NE(caps.error().message.find("VIDIOC_QUERYCAP"), std::string::npos)
+      << caps.error().message;
   fs::remove(p);
+  EXPECT_EQ(query_caps(*dev, p.string()).error().code, ErrorCode::kNotFound);
 }
 
 }  // namespace
