@@ -14,18 +14,6 @@
 namespace vn::capture {
 namespace {
 
-bool parse_i64(const std::string& s, int64_t& out) {
-  const auto* end = s.data() + s.size();
-  auto [p, ec] = std::from_chars(s.data(), end, out);
-  return ec == std::errc() && p == end;
-}
-
-bool parse_f64(const std::string& s, double& out) {
-  const auto* end = s.data() + s.size();
-  auto [p, ec] = std::from_chars(s.data(), end, out);
-  return ec == std::errc() && p == end;
-}
-
 std::vector<double> yaml_doubles(const YAML::Node& n) {
   std::vector<double> v;
   if (!n || !n.IsSequence()) return v;
@@ -81,8 +69,8 @@ Result<cv::Mat> read_pgm(const std::filesystem::path& path) {
   int64_t w = 0;
   int64_t h = 0;
   int64_t maxval = 0;
-  if (magic != "P5" || !parse_i64(token(), w) || !parse_i64(token(), h) ||
-      !parse_i64(token(), maxval)) {
+  if (magic != "P5" || !parse_csv_i64(token(), w) || !parse_csv_i64(token(), h) ||
+      !parse_csv_i64(token(), maxval)) {
     return fail(ErrorCode::kParse, "{}: not a binary PGM (P5)", path.string());
   }
   if (w <= 0 || h <= 0 || w > 16384 || h > 16384 || maxval != 255) {
@@ -95,6 +83,40 @@ Result<cv::Mat> read_pgm(const std::filesystem::path& path) {
     return fail(ErrorCode::kParse, "{}: truncated PGM", path.string());
   }
   return img;
+}
+
+bool parse_csv_i64(const std::string& cell, int64_t& out) {
+  const auto* end = cell.data() + cell.size();
+  auto [p, ec] = std::from_chars(cell.data(), end, out);
+  return ec == std::errc() && p == end;
+}
+
+bool parse_csv_f64(const std::string& cell, double& out) {
+  const auto* end = cell.data() + cell.size();
+  auto [p, ec] = std::from_chars(cell.data(), end, out);
+  return ec == std::errc() && p == end;
+}
+
+Status for_each_csv_row(
+    const std::filesystem::path& path, size_t min_cols,
+    const std::function<Status(const std::vector<std::string>& cells, int line_no)>& row) {
+  std::ifstream in(path);
+  if (!in) return fail(ErrorCode::kNotFound, "{}: cannot open", path.string());
+  std::string line;
+  int line_no = 0;
+  while (std::getline(in, line)) {
+    ++line_no;
+    if (line.empty() || line[0] == '#' || line.find_first_not_of(" \t\r") == std::string::npos) {
+      continue;
+    }
+    auto cells = split_csv_line(line);
+    if (cells.size() < min_cols) {
+      return fail(ErrorCode::kParse, "{}:{}: need {} columns, got {}", path.string(), line_no,
+                  min_cols, cells.size());
+    }
+    if (auto s = row(cells, line_no); !s) return s;
+  }
+  return ok();
 }
 
 std::vector<std::string> split_csv_line(const std::string& line) {
@@ -207,47 +229,39 @@ std::string euroc_camera_yaml(const CameraCalibration& c, double rate_hz) {
 }
 
 Result<std::vector<GroundTruthSample>> load_groundtruth_csv(const std::filesystem::path& path) {
-  std::ifstream in(path);
-  if (!in) return fail(ErrorCode::kNotFound, "{}: cannot open", path.string());
   std::vector<GroundTruthSample> out;
-  std::string line;
-  int line_no = 0;
-  while (std::getline(in, line)) {
-    ++line_no;
-    if (line.empty() || line[0] == '#' || line.find_first_not_of(" \t\r") == std::string::npos) {
-      continue;
-    }
-    const auto cells = split_csv_line(line);
-    if (cells.size() < 8) {
-      return fail(ErrorCode::kParse, "{}:{}: need t, p xyz, q wxyz; got {} columns", path.string(),
-                  line_no, cells.size());
-    }
-    GroundTruthSample g;
-    double v[10]{};
-    const size_t n = std::min<size_t>(cells.size() - 1, 10);
-    if (!parse_i64(cells[0], g.t_ns)) {
-      return fail(ErrorCode::kParse, "{}:{}: bad timestamp '{}'", path.string(), line_no, cells[0]);
-    }
-    for (size_t i = 0; i < n; ++i) {
-      if (!parse_f64(cells[i + 1], v[i])) {
-        return fail(ErrorCode::kParse, "{}:{}: bad number '{}'", path.string(), line_no,
-                    cells[i + 1]);
-      }
-    }
-    Quat q(v[3], v[4], v[5], v[6]);
-    if (q.norm() < 1e-6)
-      return fail(ErrorCode::kParse, "{}:{}: zero quaternion", path.string(), line_no);
-    q.normalize();
-    g.T_world_body = Iso3::Identity();
-    g.T_world_body.linear() = q.toRotationMatrix();
-    g.T_world_body.translation() = Vec3(v[0], v[1], v[2]);
-    if (n >= 10) g.v_world_m_s = Vec3(v[7], v[8], v[9]);
-    if (!out.empty() && g.t_ns <= out.back().t_ns) {
-      return fail(ErrorCode::kParse, "{}:{}: timestamp {} does not increase", path.string(),
-                  line_no, g.t_ns);
-    }
-    out.push_back(g);
-  }
+  // t, p xyz, q wxyz at least.
+  auto status =
+      for_each_csv_row(path, 8, [&](const std::vector<std::string>& cells, int line_no) -> Status {
+        GroundTruthSample g;
+        double v[10]{};
+        const size_t n = std::min<size_t>(cells.size() - 1, 10);
+        if (!parse_csv_i64(cells[0], g.t_ns)) {
+          return fail(ErrorCode::kParse, "{}:{}: bad timestamp '{}'", path.string(), line_no,
+                      cells[0]);
+        }
+        for (size_t i = 0; i < n; ++i) {
+          if (!parse_csv_f64(cells[i + 1], v[i])) {
+            return fail(ErrorCode::kParse, "{}:{}: bad number '{}'", path.string(), line_no,
+                        cells[i + 1]);
+          }
+        }
+        Quat q(v[3], v[4], v[5], v[6]);
+        if (q.norm() < 1e-6)
+          return fail(ErrorCode::kParse, "{}:{}: zero quaternion", path.string(), line_no);
+        q.normalize();
+        g.T_world_body = Iso3::Identity();
+        g.T_world_body.linear() = q.toRotationMatrix();
+        g.T_world_body.translation() = Vec3(v[0], v[1], v[2]);
+        if (n >= 10) g.v_world_m_s = Vec3(v[7], v[8], v[9]);
+        if (!out.empty() && g.t_ns <= out.back().t_ns) {
+          return fail(ErrorCode::kParse, "{}:{}: timestamp {} does not increase", path.string(),
+                      line_no, g.t_ns);
+        }
+        out.push_back(g);
+        return ok();
+      });
+  if (!status) return tl::unexpected(status.error());
   return out;
 }
 

@@ -9,6 +9,7 @@
 
 #include <cstdint>
 #include <filesystem>
+#include <functional>
 #include <opencv2/core/mat.hpp>
 #include <optional>
 #include <string>
@@ -61,6 +62,10 @@ inline constexpr const char* kImuCsvHeader =
     "a_RS_S_x [m s^-2],a_RS_S_y [m s^-2],a_RS_S_z [m s^-2]";
 inline constexpr const char* kRangeCsvHeader = "#timestamp [ns],range [m],valid";
 inline constexpr const char* kTelemetryCsvHeader = "#timestamp [ns],field,value";
+/// Ground truth as the recorder writes it: EuRoC's first 11 columns (no bias columns).
+inline constexpr const char* kGroundTruthCsvHeader =
+    "#timestamp, p_RS_R_x [m], p_RS_R_y [m], p_RS_R_z [m], q_RS_w [], q_RS_x [], q_RS_y [], "
+    "q_RS_z [], v_RS_R_x [m s^-1], v_RS_R_y [m s^-1], v_RS_R_z [m s^-1]";
 
 /// Parses a EuRoC camera sensor.yaml (tolerates the "%YAML:1.0" first line): resolution,
 /// intrinsics [fu, fv, cu, cv], distortion_model + distortion_coefficients, T_BS (body ← camera)
@@ -82,5 +87,16 @@ Result<cv::Mat> read_pgm(const std::filesystem::path& path);
 
 /// Splits one CSV line on commas, trimming blanks and a trailing '\r'.
 std::vector<std::string> split_csv_line(const std::string& line);
+
+/// Calls row(cells, line_no) for each data line of a CSV ('#' lines and blanks skipped); a line
+/// with fewer than min_cols cells, or a row callback error, stops with that error.
+Status for_each_csv_row(
+    const std::filesystem::path& path, size_t min_cols,
+    const std::function<Status(const std::vector<std::string>& cells, int line_no)>& row);
+
+/// Parses a whole CSV cell as an integer (no trailing characters); false if it is not one.
+bool parse_csv_i64(const std::string& cell, int64_t& out);
+/// Parses a whole CSV cell as a double (no trailing characters); false if it is not one.
+bool parse_csv_f64(const std::string& cell, double& out);
 
 }  // namespace vn::capture

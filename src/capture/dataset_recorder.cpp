@@ -3,6 +3,7 @@
 #include <fmt/format.h>
 
 #include <cstdio>
+#include <limits>
 #include <opencv2/imgcodecs.hpp>
 #include <system_error>
 #include <vector>
@@ -45,7 +46,7 @@ struct CsvFile {
 };
 
 struct DatasetRecorder::Files {
-  CsvFile cam, imu, range, telemetry;
+  CsvFile cam, imu, range, telemetry, truth;
   fs::path image_dir;
 };
 
@@ -73,6 +74,7 @@ Result<std::unique_ptr<DatasetRecorder>> DatasetRecorder::start(RecorderOptions 
   f.imu = CsvFile{r->layout_.imu_csv(), kImuCsvHeader};
   f.range = CsvFile{r->layout_.range_csv(), kRangeCsvHeader};
   f.telemetry = CsvFile{r->layout_.telemetry_csv(), kTelemetryCsvHeader};
+  f.truth = CsvFile{r->layout_.groundtruth_csv(), kGroundTruthCsvHeader};
   // The frame list exists from the start, so an interrupted recording is still a dataset.
   if (!f.cam.line("")) {
     return fail(ErrorCode::kIo, "recorder: cannot create '{}'", f.cam.path.string());
@@ -124,10 +126,16 @@ bool DatasetRecorder::add_range(const RangeReading& reading) {
 bool DatasetRecorder::add_telemetry(const TelemetrySample& sample) {
   return add_sample(sample);
 }
+bool DatasetRecorder::add_groundtruth(const GroundTruthSample& sample) {
+  return add_sample(sample);
+}
 
 RecorderStats DatasetRecorder::stats() const {
   std::lock_guard lock(mutex_);
-  return stats_;
+  RecorderStats s = stats_;
+  s.frames_queued = frames_.size();
+  s.samples_queued = samples_.size();
+  return s;
 }
 
 void DatasetRecorder::note_error(std::string message) {
@@ -196,6 +204,17 @@ void DatasetRecorder::write_sample(const Sample& s) {
       if (c == ',' || c == '\n' || c == '\r') c = '_';
     }
     good = files_->telemetry.line(fmt::format("{},{},{:.17g}\n", t->t_ns, field, t->value));
+  } else if (const auto* g = std::get_if<GroundTruthSample>(&s)) {
+    file = &files_->truth;
+    const Vec3 p = g->T_world_body.translation();
+    Quat q(g->T_world_body.linear());
+    q.normalize();
+    if (q.w() < 0.0) q.coeffs() = -q.coeffs();  // EuRoC files keep w >= 0
+    const Vec3 v =
+        g->v_world_m_s.value_or(Vec3::Constant(std::numeric_limits<double>::quiet_NaN()));
+    good = files_->truth.line(fmt::format(
+        "{},{:.17g},{:.17g},{:.17g},{:.17g},{:.17g},{:.17g},{:.17g},{:.17g},{:.17g},{:.17g}\n",
+        g->t_ns, p.x(), p.y(), p.z(), q.w(), q.x(), q.y(), q.z(), v.x(), v.y(), v.z()));
   }
   if (!good) {
     note_error(fmt::format("recorder: cannot append to '{}'", file ? file->path.string() : "?"));
@@ -232,6 +251,7 @@ void DatasetRecorder::run() {
     files_->imu.flush();
     files_->range.flush();
     files_->telemetry.flush();
+    files_->truth.flush();
   }
 }
 
@@ -243,7 +263,8 @@ Status DatasetRecorder::stop() {
     wake_.notify_all();
   }
   if (thread_.joinable()) thread_.join();
-  for (CsvFile* f : {&files_->cam, &files_->imu, &files_->range, &files_->telemetry}) {
+  for (CsvFile* f :
+       {&files_->cam, &files_->imu, &files_->range, &files_->telemetry, &files_->truth}) {
     if (!f->close()) note_error(fmt::format("recorder: cannot close '{}'", f->path.string()));
   }
   std::lock_guard lock(mutex_);

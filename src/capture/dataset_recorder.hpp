@@ -1,7 +1,7 @@
 #pragma once
-// Records live frames, IMU, rangefinder and FC telemetry into an EuRoC/ASL folder
-// (capture/dataset.hpp) on a writer thread. The add_* calls never block on I/O: they push into
-// bounded queues and return false (counting a drop) when a queue is full.
+// Records live frames, IMU, rangefinder, FC telemetry (and simulator ground truth) into an
+// EuRoC/ASL folder (capture/dataset.hpp) on a writer thread. The add_* calls never block on I/O:
+// they push into bounded queues and return false (counting a drop) when a queue is full.
 
 #include <atomic>
 #include <condition_variable>
@@ -46,6 +46,8 @@ struct RecorderStats {
   uint64_t samples_written{0};  ///< IMU + range + telemetry rows written
   uint64_t samples_dropped{0};  ///< rows refused because the queue was full
   uint64_t write_errors{0};     ///< images or rows the disk refused
+  size_t frames_queued{0};      ///< frames waiting for the writer right now
+  size_t samples_queued{0};     ///< rows waiting for the writer right now
 };
 
 /// One recording session; stop() (or the destructor) drains the queues and closes the files.
@@ -66,6 +68,8 @@ class DatasetRecorder {
   bool add_range(const RangeReading& reading);
   /// Queues a telemetry value.
   bool add_telemetry(const TelemetrySample& sample);
+  /// Queues a ground-truth state (simulator recordings: state_groundtruth_estimate0).
+  bool add_groundtruth(const GroundTruthSample& sample);
   /// Writes everything still queued, stops the thread, closes the files. The error, if any,
   /// names the first write that failed. Idempotent.
   Status stop();
@@ -73,7 +77,7 @@ class DatasetRecorder {
   [[nodiscard]] RecorderStats stats() const;
 
  private:
-  using Sample = std::variant<ImuSample, RangeReading, TelemetrySample>;
+  using Sample = std::variant<ImuSample, RangeReading, TelemetrySample, GroundTruthSample>;
   explicit DatasetRecorder(RecorderOptions options);
   bool add_sample(Sample s);
   void run();

@@ -14,40 +14,6 @@ namespace {
 namespace fs = std::filesystem;
 constexpr int64_t kNever = std::numeric_limits<int64_t>::max();
 
-bool parse_i64(const std::string& s, int64_t& out) {
-  const auto* end = s.data() + s.size();
-  auto [p, ec] = std::from_chars(s.data(), end, out);
-  return ec == std::errc() && p == end;
-}
-
-bool parse_f64(const std::string& s, double& out) {
-  const auto* end = s.data() + s.size();
-  auto [p, ec] = std::from_chars(s.data(), end, out);
-  return ec == std::errc() && p == end;
-}
-
-// Calls row(cells, line_no) for each data line of a CSV; '#' lines and blanks are skipped.
-template <class F>
-Status for_each_row(const fs::path& path, size_t min_cols, F&& row) {
-  std::ifstream in(path);
-  if (!in) return fail(ErrorCode::kNotFound, "{}: cannot open", path.string());
-  std::string line;
-  int line_no = 0;
-  while (std::getline(in, line)) {
-    ++line_no;
-    if (line.empty() || line[0] == '#' || line.find_first_not_of(" \t\r") == std::string::npos) {
-      continue;
-    }
-    auto cells = split_csv_line(line);
-    if (cells.size() < min_cols) {
-      return fail(ErrorCode::kParse, "{}:{}: need {} columns, got {}", path.string(), line_no,
-                  min_cols, cells.size());
-    }
-    if (auto s = row(cells, line_no); !s) return s;
-  }
-  return ok();
-}
-
 Status bad_number(const fs::path& path, int line_no, const std::string& cell) {
   return fail(ErrorCode::kParse, "{}:{}: bad number '{}'", path.string(), line_no, cell);
 }
@@ -100,9 +66,9 @@ Status DatasetSource::open() {
 
   // A row whose stamp does not increase is skipped and counted: consumers need strict order.
   auto cam_status =
-      for_each_row(cam_csv, 2, [&](const std::vector<std::string>& c, int ln) -> Status {
+      for_each_csv_row(cam_csv, 2, [&](const std::vector<std::string>& c, int ln) -> Status {
         int64_t t = 0;
-        if (!parse_i64(c[0], t)) return bad_number(cam_csv, ln, c[0]);
+        if (!parse_csv_i64(c[0], t)) return bad_number(cam_csv, ln, c[0]);
         if (!cam_.empty() && t <= cam_.back().t_ns) {
           ++info_.rows_rejected;
           return ok();
@@ -130,12 +96,12 @@ Status DatasetSource::open() {
 
   const fs::path imu_csv = layout.imu_csv();
   if (options_.with_imu && fs::exists(imu_csv)) {
-    auto s = for_each_row(imu_csv, 7, [&](const std::vector<std::string>& c, int ln) -> Status {
+    auto s = for_each_csv_row(imu_csv, 7, [&](const std::vector<std::string>& c, int ln) -> Status {
       ImuSample m;
-      if (!parse_i64(c[0], m.t_sample_ns)) return bad_number(imu_csv, ln, c[0]);
+      if (!parse_csv_i64(c[0], m.t_sample_ns)) return bad_number(imu_csv, ln, c[0]);
       double v[6];
       for (size_t i = 0; i < 6; ++i) {
-        if (!parse_f64(c[i + 1], v[i])) return bad_number(imu_csv, ln, c[i + 1]);
+        if (!parse_csv_f64(c[i + 1], v[i])) return bad_number(imu_csv, ln, c[i + 1]);
       }
       if (!imu_.empty() && m.t_sample_ns <= imu_.back().t_sample_ns) {
         ++info_.rows_rejected;
@@ -151,29 +117,30 @@ Status DatasetSource::open() {
 
   const fs::path range_csv = layout.range_csv();
   if (options_.with_range && fs::exists(range_csv)) {
-    auto s = for_each_row(range_csv, 2, [&](const std::vector<std::string>& c, int ln) -> Status {
-      RangeReading r;
-      if (!parse_i64(c[0], r.t_sample_ns)) return bad_number(range_csv, ln, c[0]);
-      if (!parse_f64(c[1], r.range_m)) return bad_number(range_csv, ln, c[1]);
-      int64_t valid = 1;
-      if (c.size() >= 3 && !parse_i64(c[2], valid)) return bad_number(range_csv, ln, c[2]);
-      r.valid = valid != 0 && std::isfinite(r.range_m);
-      if (!range_.empty() && r.t_sample_ns <= range_.back().t_sample_ns) {
-        ++info_.rows_rejected;
-        return ok();
-      }
-      range_.push_back(r);
-      return ok();
-    });
+    auto s =
+        for_each_csv_row(range_csv, 2, [&](const std::vector<std::string>& c, int ln) -> Status {
+          RangeReading r;
+          if (!parse_csv_i64(c[0], r.t_sample_ns)) return bad_number(range_csv, ln, c[0]);
+          if (!parse_csv_f64(c[1], r.range_m)) return bad_number(range_csv, ln, c[1]);
+          int64_t valid = 1;
+          if (c.size() >= 3 && !parse_csv_i64(c[2], valid)) return bad_number(range_csv, ln, c[2]);
+          r.valid = valid != 0 && std::isfinite(r.range_m);
+          if (!range_.empty() && r.t_sample_ns <= range_.back().t_sample_ns) {
+            ++info_.rows_rejected;
+            return ok();
+          }
+          range_.push_back(r);
+          return ok();
+        });
     if (!s) return s;
   }
 
   const fs::path tel_csv = layout.telemetry_csv();
   if (options_.with_telemetry && fs::exists(tel_csv)) {
-    auto s = for_each_row(tel_csv, 3, [&](const std::vector<std::string>& c, int ln) -> Status {
+    auto s = for_each_csv_row(tel_csv, 3, [&](const std::vector<std::string>& c, int ln) -> Status {
       TelemetrySample t;
-      if (!parse_i64(c[0], t.t_ns)) return bad_number(tel_csv, ln, c[0]);
-      if (!parse_f64(c[2], t.value)) return bad_number(tel_csv, ln, c[2]);
+      if (!parse_csv_i64(c[0], t.t_ns)) return bad_number(tel_csv, ln, c[0]);
+      if (!parse_csv_f64(c[2], t.value)) return bad_number(tel_csv, ln, c[2]);
       t.field = c[1];
       // Several fields share a stamp; only going backwards is an error here.
       if (!telemetry_.empty() && t.t_ns < telemetry_.back().t_ns) {

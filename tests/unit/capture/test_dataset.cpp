@@ -48,6 +48,7 @@ struct Recorded {
   std::vector<ImuSample> imu;
   std::vector<RangeReading> range;
   std::vector<TelemetrySample> telemetry;
+  std::vector<GroundTruthSample> truth;
 };
 
 [[maybe_unused]] Recorded make_streams(int n_frames) {
@@ -74,6 +75,14 @@ struct Recorded {
     r.range.push_back(rr);
     r.telemetry.push_back(
         TelemetrySample{kT0 + i * kFramePeriod + 2'000'000, "relative_alt_m", 1.25 + i});
+    GroundTruthSample g;
+    g.t_ns = kT0 + i * kFramePeriod;
+    g.T_world_body.linear() =
+        Quat(Eigen::AngleAxisd(0.1 * i - 0.5, Vec3(0.2, -0.3, 1.0).normalized()))
+            .toRotationMatrix();
+    g.T_world_body.translation() = Vec3(0.5 * i, -1.0 / 7.0, 1.5);
+    g.v_world_m_s = Vec3(0.5 / 0.05, 0.0, -1.0 / 3.0);
+    r.truth.push_back(g);
   }
   return r;
 }
@@ -84,12 +93,13 @@ struct Recorded {
   for (const auto& m : r.imu) ASSERT_TRUE((*rec)->add_imu(m));
   for (const auto& x : r.range) ASSERT_TRUE((*rec)->add_range(x));
   for (const auto& t : r.telemetry) ASSERT_TRUE((*rec)->add_telemetry(t));
+  for (const auto& g : r.truth) ASSERT_TRUE((*rec)->add_groundtruth(g));
   for (const auto& f : r.frames) ASSERT_TRUE((*rec)->add_frame(f));
   ASSERT_TRUE((*rec)->stop());
   const RecorderStats s = (*rec)->stats();
   EXPECT_EQ(s.frames_written, r.frames.size());
   EXPECT_EQ(s.frames_dropped, 0u);
-  EXPECT_EQ(s.samples_written, r.imu.size() + r.range.size() + r.telemetry.size());
+  EXPECT_EQ(s.samples_written, r.imu.size() + r.range.size() + r.telemetry.size() + r.truth.size());
   EXPECT_EQ(s.write_errors, 0u);
 }
 
@@ -173,6 +183,18 @@ struct Recorded {
   ASSERT_EQ(out.telemetry.size(), in.telemetry.size());
   EXPECT_EQ(out.telemetry[3].field, "relative_alt_m");
   EXPECT_EQ(out.telemetry[3].value, 4.25);
+  // Ground truth: EuRoC columns, read back by the same parser replay uses.
+  EXPECT_TRUE(src.info().has_groundtruth);
+  ASSERT_EQ(src.ground_truth().size(), in.truth.size());
+  for (size_t i = 0; i < in.truth.size(); ++i) {
+    const GroundTruthSample& a = in.truth[i];
+    const GroundTruthSample& b = src.ground_truth()[i];
+    EXPECT_EQ(b.t_ns, a.t_ns);
+    EXPECT_EQ(b.T_world_body.translation(), a.T_world_body.translation());
+    EXPECT_LT((b.T_world_body.linear() - a.T_world_body.linear()).norm(), 1e-12) << i;
+    ASSERT_TRUE(b.v_world_m_s);
+    EXPECT_EQ(*b.v_world_m_s, *a.v_world_m_s);
+  }
   fs::remove_all(dir);
 }
 
