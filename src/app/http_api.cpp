@@ -1,8 +1,7 @@
 #include "app/http_api.hpp"
 
-#include <sys/stat.h>
-
 #include <httplib.h>
+#include <sys/stat.h>
 
 #include <algorithm>
 #include <chrono>
@@ -13,26 +12,38 @@
 namespace vn::app {
 namespace {
 
+// Reasons echo client input (paths, mode names, YAML text) that need not be UTF-8; a strict
+// dump() would throw on a server thread and terminate the service, so bad bytes become U+FFFD.
+std::string dump_lenient(const nlohmann::json& j) {
+  return j.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace);
+}
+
 void json_error(httplib::Response& res, int status, const std::string& reason) {
   res.status = status;
-  res.set_content(nlohmann::json{{"error", true}, {"reason", reason}}.dump(), "application/json");
+  res.set_content(dump_lenient(nlohmann::json{{"error", true}, {"reason", reason}}),
+                  "application/json");
 }
 
 void json_ok(httplib::Response& res, const nlohmann::json& body) {
   res.status = 200;
-  res.set_content(body.dump(), "application/json");
+  res.set_content(dump_lenient(body), "application/json");
 }
 
 int status_for(const Error& e) {
   switch (e.code) {
     case ErrorCode::kInvalidArgument:
     case ErrorCode::kParse:
-    case ErrorCode::kOutOfRange: return 400;
-    case ErrorCode::kNotFound: return 404;
-    case ErrorCode::kUnavailable: return 409;
-    case ErrorCode::kTimeout: return 504;
+    case ErrorCode::kOutOfRange:
+      return 400;
+    case ErrorCode::kNotFound:
+      return 404;
+    case ErrorCode::kUnavailable:
+      return 409;
+    case ErrorCode::kTimeout:
+      return 504;
     case ErrorCode::kIo:
-    case ErrorCode::kInternal: return 500;
+    case ErrorCode::kInternal:
+      return 500;
   }
   return 500;
 }
@@ -48,25 +59,33 @@ bool token_equal(const std::string& a, const std::string& b) {
 }  // namespace
 
 HttpApi::HttpApi(HttpApiOptions options, ApiBackend& backend, EventBus& bus)
-    : options_(std::move(options)), backend_(backend), bus_(bus), server_(std::make_unique<httplib::Server>()) {}
+    : options_(std::move(options)),
+      backend_(backend),
+      bus_(bus),
+      server_(std::make_unique<httplib::Server>()) {}
 
-HttpApi::~HttpApi() { stop(); }
+HttpApi::~HttpApi() {
+  stop();
+}
 
 void HttpApi::install_routes() {
   auto& s = *server_;
   // The biggest body any route accepts; each route checks its own smaller cap.
-  s.set_payload_max_length(std::max({options_.max_small_body, options_.max_camchain_body, options_.max_bundle_body}));
+  s.set_payload_max_length(
+      std::max({options_.max_small_body, options_.max_camchain_body, options_.max_bundle_body}));
   s.set_read_timeout(5, 0);
   s.set_write_timeout(5, 0);
 
   const auto authorised = [this](const httplib::Request& req, httplib::Response& res) {
     if (options_.token.empty()) {
-      json_error(res, 403, "mutating calls are disabled: no API token configured (http.token_file)");
+      json_error(res, 403,
+                 "mutating calls are disabled: no API token configured (http.token_file)");
       return false;
     }
     const auto header = req.get_header_value("Authorization");
     const std::string prefix = "Bearer ";
-    if (header.rfind(prefix, 0) != 0 || !token_equal(header.substr(prefix.size()), options_.token)) {
+    if (header.rfind(prefix, 0) != 0 ||
+        !token_equal(header.substr(prefix.size()), options_.token)) {
       res.set_header("WWW-Authenticate", "Bearer");
       json_error(res, 401, "missing or wrong bearer token");
       return false;
@@ -75,13 +94,17 @@ void HttpApi::install_routes() {
   };
   const auto within = [](const httplib::Request& req, httplib::Response& res, std::size_t cap) {
     if (req.body.size() > cap) {
-      json_error(res, 413, fmt::format("request body of {} bytes exceeds the {} byte limit", req.body.size(), cap));
+      json_error(
+          res, 413,
+          fmt::format("request body of {} bytes exceeds the {} byte limit", req.body.size(), cap));
       return false;
     }
     return true;
   };
 
-  s.Get("/api/v1/health", [this](const httplib::Request&, httplib::Response& res) { json_ok(res, backend_.health()); });
+  s.Get("/api/v1/health", [this](const httplib::Request&, httplib::Response& res) {
+    json_ok(res, backend_.health());
+  });
 
   s.Get("/api/v1/config", [this](const httplib::Request&, httplib::Response& res) {
     res.set_content(backend_.config_yaml(), "application/yaml");
@@ -90,7 +113,8 @@ void HttpApi::install_routes() {
   s.Post("/api/v1/mode", [=, this](const httplib::Request& req, httplib::Response& res) {
     if (!authorised(req, res) || !within(req, res, options_.max_small_body)) return;
     const auto body = nlohmann::json::parse(req.body, nullptr, false);
-    if (body.is_discarded() || !body.is_object() || !body.contains("mode") || !body["mode"].is_string()) {
+    if (body.is_discarded() || !body.is_object() || !body.contains("mode") ||
+        !body["mode"].is_string()) {
       json_error(res, 400, "body must be JSON {\"mode\": \"<mode name>\"}");
       return;
     }
@@ -102,14 +126,15 @@ void HttpApi::install_routes() {
     json_ok(res, {{"ok", true}, {"mode", mode}});
   });
 
-  s.Put("/api/v1/calibration/camchain", [=, this](const httplib::Request& req, httplib::Response& res) {
-    if (!authorised(req, res) || !within(req, res, options_.max_camchain_body)) return;
-    if (auto st = backend_.upload_camchain(req.body); !st) {
-      json_error(res, status_for(st.error()), st.error().message);
-      return;
-    }
-    json_ok(res, {{"ok", true}});
-  });
+  s.Put("/api/v1/calibration/camchain",
+        [=, this](const httplib::Request& req, httplib::Response& res) {
+          if (!authorised(req, res) || !within(req, res, options_.max_camchain_body)) return;
+          if (auto st = backend_.upload_camchain(req.body); !st) {
+            json_error(res, status_for(st.error()), st.error().message);
+            return;
+          }
+          json_ok(res, {{"ok", true}});
+        });
 
   s.Post("/api/v1/calibration", [=, this](const httplib::Request& req, httplib::Response& res) {
     if (!authorised(req, res) || !within(req, res, options_.max_bundle_body)) return;
@@ -119,7 +144,7 @@ void HttpApi::install_routes() {
       return;
     }
     res.status = 202;
-    res.set_content(job->dump(), "application/json");
+    res.set_content(dump_lenient(*job), "application/json");
   });
 
   s.Get("/api/v1/events", [this](const httplib::Request&, httplib::Response& res) {
@@ -160,7 +185,8 @@ void HttpApi::install_routes() {
   // Only for errors httplib raises itself (no route, body over the global cap): ours have bodies.
   s.set_error_handler([](const httplib::Request& req, httplib::Response& res) {
     if (!res.body.empty()) return;
-    if (res.status == 404 && req.path.rfind("/api/", 0) == 0) json_error(res, 404, "no such endpoint: " + req.path);
+    if (res.status == 404 && req.path.rfind("/api/", 0) == 0)
+      json_error(res, 404, "no such endpoint: " + req.path);
     if (res.status == 413) json_error(res, 413, "request body too large");
   });
 }
@@ -168,7 +194,8 @@ void HttpApi::install_routes() {
 Status HttpApi::start() {
   install_routes();
   bus_subscription_ = bus_.subscribe(std::nullopt, [this](const Event& e) {
-    const std::string msg = fmt::format("event: {}\ndata: {}\n\n", to_string(e.topic), e.payload.dump());
+    const std::string msg =
+        fmt::format("event: {}\ndata: {}\n\n", to_string(e.topic), dump_lenient(e.payload));
     std::lock_guard lock(clients_mutex_);
     for (const auto& c : clients_) {
       std::lock_guard client_lock(c->mutex);
@@ -185,15 +212,16 @@ Status HttpApi::start() {
     if (port_ <= 0) return fail(ErrorCode::kIo, "http: cannot bind {} on any port", options_.bind);
   } else {
     if (!server_->bind_to_port(options_.bind, options_.port)) {
-      return fail(ErrorCode::kIo, "http: cannot listen on {}:{} (address in use or not local)", options_.bind,
-                  options_.port);
+      return fail(ErrorCode::kIo, "http: cannot listen on {}:{} (address in use or not local)",
+                  options_.bind, options_.port);
     }
     port_ = options_.port;
   }
   thread_ = std::thread([this] { server_->listen_after_bind(); });
   // httplib's stop() is a no-op until the listen loop has started; wait for it so an early
   // stop() cannot leave the thread in accept() forever.
-  for (int i = 0; i < 5000 && !server_->is_running(); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  for (int i = 0; i < 5000 && !server_->is_running(); ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(1));
   if (!server_->is_running()) {
     server_->stop();
     return fail(ErrorCode::kInternal, "http: server on {}:{} did not start", options_.bind, port_);
@@ -220,16 +248,19 @@ void HttpApi::stop() {
 
 Result<std::string> load_token_file(const std::string& path) {
   struct stat st {};
-  if (::stat(path.c_str(), &st) != 0) return fail(ErrorCode::kNotFound, "token file '{}' does not exist", path);
+  if (::stat(path.c_str(), &st) != 0)
+    return fail(ErrorCode::kNotFound, "token file '{}' does not exist", path);
   if ((st.st_mode & 0077) != 0) {
-    return fail(ErrorCode::kInvalidArgument, "token file '{}' is readable or writable by others (mode {:o}); chmod 600 it",
-                path, st.st_mode & 0777);
+    return fail(ErrorCode::kInvalidArgument,
+                "token file '{}' is readable or writable by others (mode {:o}); chmod 600 it", path,
+                st.st_mode & 0777);
   }
   auto text = read_file(path);
   if (!text) return tl::unexpected(text.error());
   std::string token = text->substr(0, text->find('\n'));
   while (!token.empty() && (token.back() == '\r' || token.back() == ' ')) token.pop_back();
-  if (token.size() < 16) return fail(ErrorCode::kInvalidArgument, "token in '{}' is shorter than 16 characters", path);
+  if (token.size() < 16)
+    return fail(ErrorCode::kInvalidArgument, "token in '{}' is shorter than 16 characters", path);
   return token;
 }
 

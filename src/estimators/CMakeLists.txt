@@ -3,4 +3,5 @@ vn_module(estimators
     registry.cpp
     null_estimator.cpp
     optical_flow.cpp
+    gyro_bias.cpp
   DEPS vn_core vn_flow vn_imu)

@@ -1,0 +1,1 @@
+vn_fuzz(fuzz_calibration_bundle SOURCES fuzz_calibration_bundle.cpp DEPS vn_calibration opencv_imgcodecs)

@@ -1,0 +1,1 @@
+vn_fuzz(fuzz_camchain_yaml SOURCES fuzz_camchain_yaml.cpp DEPS vn_calibration)

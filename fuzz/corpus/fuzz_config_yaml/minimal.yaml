@@ -1,0 +1,3 @@
+mode: optical_flow
+firmware:
+  type: px4
