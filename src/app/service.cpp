@@ -7,12 +7,12 @@
 #include <csignal>
 #include <cstdlib>
 
+#include "app/hardware_sources.hpp"
 #include "app/signals.hpp"
 #include "autodetect/auto_flip.hpp"
 #include "autodetect/detect.hpp"
 #include "calibration/camchain.hpp"
 #include "calibration/runner.hpp"
-#include "capture/v4l2_source.hpp"
 #include "core/fs.hpp"
 #include "estimators/registry.hpp"
 #include "hal/fc_clock.hpp"
@@ -20,6 +20,7 @@
 #include "imu/mavlink_imu.hpp"
 #include "mavlink/link.hpp"
 #include "mavlink/router.hpp"
+#include "rangefinder/relay.hpp"
 #include "scale/mavlink_ladder.hpp"
 
 namespace vn::app {
@@ -66,35 +67,6 @@ CameraCalibration placeholder_for(const Config& c) {
   return cal;
 }
 
-// Real hardware: the configured (or first detected) V4L2 camera; IMU from the FC telemetry.
-// Companion-side rangefinder drivers are not wired here yet (see the issue 7 report).
-Result<ServiceSources> hardware_sources(const Config& c) {
-  ServiceSources s;
-  autodetect::DetectOptions d;
-  d.mavlink_url = c.mavlink.url;
-  d.probe_uart = false;  // listening on UARTs takes time and may disturb other devices
-  auto report = autodetect::detect(d);
-  std::string device = c.camera.device;
-  if (report) {
-    s.detected_camera_count = static_cast<int>(report->cameras.size());
-    if (!report->rangefinders.empty()) {
-      s.detected_rangefinder = std::string(to_string(report->rangefinders.front().driver));
-    }
-    s.suggested_mode = report->suggested_mode;
-    s.suggested_mode_reason = report->suggested_mode_reason;
-    if (device == "auto" && !report->cameras.empty()) device = report->cameras.front().device;
-  }
-  if (device == "auto") return fail(ErrorCode::kNotFound, "camera.device: auto found no camera");
-  capture::V4l2Options vo;
-  vo.device = device;
-  vo.width = c.camera.width;
-  vo.height = c.camera.height;
-  vo.fps = c.camera.fps;
-  s.camera = std::make_unique<capture::V4l2Source>(vo);
-  s.imu_source_name = "mavlink_raw_imu";
-  return s;
-}
-
 double mean(const std::deque<double>& v) {
   if (v.empty()) return 0.0;
   double sum = 0.0;
@@ -131,7 +103,9 @@ struct Service::Impl {
   std::unique_ptr<mavlink::Router> router;
   hal::FixedFcClockMap fc_clock;
   std::unique_ptr<imu::MavlinkRawImuSource> fc_imu;
-  scale::MavlinkLadder ladder;  // guarded by state_mutex
+  std::unique_ptr<imu::MavlinkScaledImu2Source> fc_imu2;
+  std::unique_ptr<rangefinder::DistanceSensorRelay> fc_range;  // the FC's DISTANCE_SENSOR
+  scale::MavlinkLadder ladder;                                 // guarded by state_mutex
   std::unique_ptr<HttpApi> http;
   std::vector<int> subscriptions;
   bool started{false};
@@ -193,6 +167,30 @@ struct Service::Impl {
   nlohmann::json health_json() const;
   Status apply_calibration(const CameraCalibration& c);
   void bus_log(const std::string& level, const std::string& msg);
+  // Height sensors now: the companion's reading when fresh, else the FC's relayed one.
+  struct RangeNow {
+    std::optional<RangeReading> reading;  // the one the estimator uses
+    bool from_companion{false};           // reading is the companion's (we relay it to the FC)
+    bool companion_ok{false};             // companion rangefinder healthy and fresh
+    bool fc_ok{false};                    // FC relay healthy and fresh
+  };
+  RangeNow range_now(int64_t now_ns) const {
+    RangeNow r;
+    if (src.rangefinder) {
+      const auto st = src.rangefinder->latest(now_ns);
+      r.companion_ok = st.healthy && st.fresh;
+      if (st.fresh && st.reading && st.reading->valid) {
+        r.reading = st.reading;
+        r.from_companion = true;
+      }
+    }
+    if (fc_range) {
+      const auto st = fc_range->latest(now_ns);
+      r.fc_ok = st.healthy && st.fresh;
+      if (!r.reading && st.fresh && st.reading && st.reading->valid) r.reading = st.reading;
+    }
+    return r;
+  }
   void push_imu(const ImuSample& s) {
     std::lock_guard lock(imu_mutex);
     if (!imu_queue.empty() && s.t_sample_ns <= imu_queue.back().t_sample_ns) return;
@@ -219,7 +217,7 @@ Status Service::Impl::mode_possible(const Config& c, Mode m) const {
   if (m == Mode::kOff) return ok();
   if (!src.camera) return fail(ErrorCode::kUnavailable, "mode {}: no camera", to_string(m));
   const bool imu = static_cast<bool>(src.imu_pull) || static_cast<bool>(link);
-  if (m == Mode::kOpticalFlow && !src.rangefinder &&
+  if (m == Mode::kOpticalFlow && !src.rangefinder && !fc_range &&
       c.rangefinder.topology == RangefinderTopology::kNone) {
     return fail(ErrorCode::kUnavailable, "mode optical_flow: no rangefinder");
   }
@@ -290,10 +288,11 @@ Status Service::Impl::start() {
   }
 
   // 2. autodetect (the sources factory runs it for real hardware) and auto-flip (below, live)
-  auto made = opt.sources ? opt.sources(*config) : hardware_sources(*config);
+  auto made = opt.sources ? opt.sources(*config) : make_hardware_sources(*config);
   if (!made) return tl::unexpected(made.error());
   src = std::move(*made);
   if (!src.camera) return fail(ErrorCode::kInvalidArgument, "sources: no camera");
+  for (const auto& p : src.problems) bus_log("warn", p);
 
   // 3. MAVLink link and router (heartbeats, TIMESYNC = 4. clock alignment)
   auto url = mavlink::parse_link_url(config->mavlink.url);
@@ -316,13 +315,33 @@ Status Service::Impl::start() {
   link->set_receive_handler(
       [this](std::span<const uint8_t> b) { router->on_bytes(b, clock.now_ns()); });
 
-  // 5. IMU source
-  if (!src.imu_pull) {
+  // 5. IMU source: the simulator's pull, a companion chip on its own thread, or the FC's stream.
+  if (src.imu) {
+    src.imu->set_sink([this](const ImuSample& s) { push_imu(s); });
+    src.imu->start();
+    if (src.imu_source_name.empty()) src.imu_source_name = std::string(src.imu->name());
+  } else if (!src.imu_pull && src.fc_imu_message == ImuSourceKind::kMavlinkScaledImu2) {
+    fc_imu2 = std::make_unique<imu::MavlinkScaledImu2Source>(fc_clock);
+    fc_imu2->set_sink([this](const ImuSample& s) { push_imu(s); });
+    router->subscribe<mavlink::ScaledImu2>(
+        [this](const mavlink::ScaledImu2& m, const mavlink::RxMeta&) { fc_imu2->on_message(m); });
+    src.imu_source_name = "mavlink_scaled_imu2";
+  } else if (!src.imu_pull) {
     fc_imu = std::make_unique<imu::MavlinkRawImuSource>(fc_clock);
     fc_imu->set_sink([this](const ImuSample& s) { push_imu(s); });
     router->subscribe<mavlink::RawImu>(
         [this](const mavlink::RawImu& m, const mavlink::RxMeta&) { fc_imu->on_message(m); });
     if (src.imu_source_name.empty()) src.imu_source_name = "mavlink_raw_imu";
+  }
+  // The FC's own rangefinder (topology fc or both): relayed from its DISTANCE_SENSOR, used for
+  // the auto-flip and as the estimator's height when no companion reading is fresh.
+  if (config->rangefinder.topology == RangefinderTopology::kFc ||
+      config->rangefinder.topology == RangefinderTopology::kBoth) {
+    fc_range = std::make_unique<rangefinder::DistanceSensorRelay>(&fc_clock, clock);
+    router->subscribe<mavlink::DistanceSensor>(
+        [this](const mavlink::DistanceSensor& m, const mavlink::RxMeta& meta) {
+          fc_range->on_message(m, meta.t_rx_ns);
+        });
   }
   // Scale source: the MAVLink height ladder from the FC's telemetry.
   router->subscribe<mavlink::GlobalPositionInt>(
@@ -366,8 +385,8 @@ Status Service::Impl::start() {
 
   // 9. estimator (the pre-arm gate is pure and evaluated on each health tick)
   requested_mode = config->mode;
-  const auto first =
-      autodetect::resolve_mode(config->mode, {static_cast<bool>(src.rangefinder), false});
+  const auto first = autodetect::resolve_mode(
+      config->mode, {static_cast<bool>(src.rangefinder), static_cast<bool>(fc_range)});
   if (auto r = build_and_queue(*config, first.effective); !r) return r;
   running_mode = first.effective;
 
@@ -389,7 +408,15 @@ Status Service::Impl::start() {
     }
   }));
   subscriptions.push_back(self.bus_.subscribe(Topic::kRecalibrateImuBiases, [this](const Event&) {
-    bus_log("warn", "recalibrate_imu_biases: no estimator here keeps IMU biases yet");
+    if (src.imu && src.imu->recalibrate_bias()) {
+      bus_log("info", fmt::format("recalibrate_imu_biases: {} re-estimates its gyro bias (keep the "
+                                  "vehicle still for a second)",
+                                  src.imu->name()));
+    } else {
+      bus_log("warn", fmt::format("recalibrate_imu_biases: the IMU is {}, whose bias the flight "
+                                  "controller keeps; calibrate it there",
+                                  src.imu_source_name));
+    }
   }));
   if (opt.http) {
     HttpApiOptions ho;
@@ -420,6 +447,7 @@ void Service::Impl::stop() {
   if (estimator_thread.joinable()) estimator_thread.join();
   if (health_thread.joinable()) health_thread.join();
   if (src.rangefinder) src.rangefinder->stop();
+  if (src.imu) src.imu->stop();
   if (capture_thread.joinable()) capture_thread.join();
   if (src.camera) src.camera->close();
   if (router && link) {
@@ -504,16 +532,11 @@ void Service::Impl::estimator_loop() {
       imu.swap(imu_queue);
     }
     for (const auto& s : imu) est->add_imu(s);
-    std::optional<RangeReading> range;
-    if (src.rangefinder) {
-      const auto st = src.rangefinder->latest(clock.now_ns());
-      if (st.fresh && st.reading && st.reading->valid) {
-        range = st.reading;
-        if (st.reading->t_sample_ns != last_range_fed_ns) {
-          est->add_range(*st.reading);
-          last_range_fed_ns = st.reading->t_sample_ns;
-        }
-      }
+    const auto ranges = range_now(clock.now_ns());
+    const std::optional<RangeReading>& range = ranges.reading;
+    if (range && range->t_sample_ns != last_range_fed_ns) {
+      est->add_range(*range);
+      last_range_fed_ns = range->t_sample_ns;
     }
     const int64_t now_feed = clock.now_ns();
     if (running_mode.load() == Mode::kOpticalFlowDegraded) {
@@ -533,8 +556,8 @@ void Service::Impl::estimator_loop() {
       out->state = EstimatorState::kDegraded;
     }
     if (out) {
-      const bool companion = range && src.rangefinder;
-      refusal = router->publish(*out, companion ? &*range : nullptr, t_done);
+      // Only the companion's own reading goes to the FC: echoing its DISTANCE_SENSOR back is noise.
+      refusal = router->publish(*out, ranges.from_companion ? &*range : nullptr, t_done);
       t_link = clock.now_ns();
     }
     std::lock_guard lock(state_mutex);
@@ -580,12 +603,9 @@ void Service::Impl::health_loop() {
     // Auto-flip, live: optical_flow without a healthy, fresh rangefinder runs degraded (and
     // flips back). Give the rangefinder a second after start before judging it.
     if (now - start_ns > kNsPerSec) {
-      bool companion = false;
-      if (src.rangefinder) {
-        const auto st = src.rangefinder->latest(now);
-        companion = st.healthy && st.fresh;
-      }
-      const auto res = autodetect::resolve_mode(requested_mode.load(), {companion, false});
+      const auto ranges = range_now(now);
+      const auto res =
+          autodetect::resolve_mode(requested_mode.load(), {ranges.companion_ok, ranges.fc_ok});
       Mode pending_or_running = running_mode.load();
       {
         std::lock_guard lock(swap_mutex);
@@ -651,9 +671,9 @@ health::HealthSnapshot Service::Impl::build_snapshot(int64_t now) const {
   in.now_ns = now;
   in.intrinsics_loaded = intrinsics;
   in.extrinsics_loaded = intrinsics;
-  if (src.rangefinder) {
-    const auto st = src.rangefinder->latest(now);
-    in.rangefinder_healthy = st.healthy && st.fresh;
+  {
+    const auto ranges = range_now(now);
+    in.rangefinder_healthy = ranges.companion_ok || ranges.fc_ok;
   }
   std::lock_guard lock(state_mutex);
   s.imu_rate_hz =

@@ -27,7 +27,9 @@
 #include "core/result.hpp"
 #include "core/time.hpp"
 #include "estimators/base.hpp"
+#include "hal/i2c_bus.hpp"
 #include "health/snapshot.hpp"
+#include "imu/imu_source.hpp"
 #include "rangefinder/base.hpp"
 
 namespace vn::mavlink {
@@ -35,9 +37,12 @@ class Link;
 class Router;
 }  // namespace vn::mavlink
 namespace vn::imu {
-class ImuSource;
 class MavlinkRawImuSource;
+class MavlinkScaledImu2Source;
 }  // namespace vn::imu
+namespace vn::rangefinder {
+class DistanceSensorRelay;
+}
 namespace vn::hal {
 class FixedFcClockMap;
 }
@@ -46,9 +51,15 @@ namespace vn::app {
 
 /// The sensors a service runs on; real hardware or the simulator's twins.
 struct ServiceSources {
+  /// Buses the drivers below talk through; declared first so they outlive the drivers.
+  std::vector<std::shared_ptr<hal::I2cBus>> i2c_buses;
   std::unique_ptr<capture::CameraSource> camera;  ///< primary camera (required)
   /// Pulls IMU samples with t <= t_ns (the simulator); empty = IMU from the FC's RAW_IMU.
   std::function<std::vector<ImuSample>(int64_t t_ns)> imu_pull;
+  /// A companion-side IMU with its own thread (BMI088); null = the FC streams it (or imu_pull).
+  std::unique_ptr<imu::ImuSource> imu;
+  /// Which FC message carries the IMU when neither `imu` nor `imu_pull` is set.
+  ImuSourceKind fc_imu_message{ImuSourceKind::kMavlinkRawImu};
   std::string imu_source_name;  ///< what the snapshot reports as imuSource
   double imu_margin_s{0.01};    ///< imu_pull: pull this far past the frame (aligner brackets)
   std::unique_ptr<rangefinder::RangeSensor> rangefinder;  ///< companion rangefinder, or null
@@ -58,6 +69,7 @@ struct ServiceSources {
   std::string detected_rangefinder;    ///< driver found ("sim", "tfluna", "" none)
   std::optional<Mode> suggested_mode;  ///< autodetect's suggestion
   std::string suggested_mode_reason;   ///< why
+  std::vector<std::string> problems;   ///< devices configured or found but not usable (logged)
 };
 
 /// Builds the sources for a config (called once at start).

@@ -73,6 +73,8 @@ class SimFcRig {
   [[nodiscard]] std::string companion_url() const;
   /// The FC model (what it received).
   [[nodiscard]] const mavlink::SimFc& fc() const { return *fc_; }
+  /// The FC model, to inject faults (e.g. its rangefinder going silent).
+  [[nodiscard]] mavlink::SimFc& fc() { return *fc_; }
   /// The FC's clock offset (fc = local + offset).
   [[nodiscard]] int64_t clock_offset_ns() const { return offset_ns_; }
   /// Stops the stepping thread and closes the link; idempotent.

@@ -156,9 +156,10 @@ GyroBias Bmi088I2c::bias() const {
   return bias_;
 }
 
-void Bmi088I2c::recalibrate_bias() {
+bool Bmi088I2c::recalibrate_bias() {
   std::lock_guard lock(bias_mutex_);
   bias_ = GyroBias{};
+  return true;
 }
 
 void Bmi088I2c::start() {

@@ -82,13 +82,13 @@ class Bmi088I2c final : public ImuSource {
   /// One poll: read accel + gyro, scale, rotate, subtract bias, emit. Inits first if needed.
   Status step();
   /// Starts the ~400 Hz polling thread. Idempotent.
-  void start();
+  void start() override;
   /// Stops and joins it. Idempotent.
-  void stop();
+  void stop() override;
   /// Current bias estimate.
   [[nodiscard]] GyroBias bias() const;
   /// Forgets the bias and estimates it again (the recalibrate_imu_biases event).
-  void recalibrate_bias();
+  bool recalibrate_bias() override;
 
  private:
   void update_bias(const Vec3& gyro_raw_rad_s, const Vec3& accel_m_s2);

@@ -46,6 +46,13 @@ class ImuSource {
   [[nodiscard]] virtual std::string_view name() const = 0;
   /// Where samples go (e.g. TimeAligner::push). Set before samples flow.
   void set_sink(Sink sink);
+  /// Starts the source's own thread, if it has one (push-driven sources have none).
+  virtual void start() {}
+  /// Stops and joins that thread. Idempotent.
+  virtual void stop() {}
+  /// Forgets the gyro bias and estimates it again; false when the source keeps no bias (the FC
+  /// owns the bias of the IMU it streams).
+  virtual bool recalibrate_bias() { return false; }
   /// Rate and health as of `now_ns`.
   [[nodiscard]] ImuHealth health(int64_t now_ns) const;
 

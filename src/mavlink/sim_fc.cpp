@@ -151,6 +151,24 @@ void SimFc::step(int64_t now_ns) {
     send(hud);
     next_position_ns_ = now_ns + period_ns(options_.position_rate_hz);
   }
+  if (options_.distance_sensor_rate_hz > 0.0 && distance_sensor_on_ &&
+      now_ns >= next_distance_ns_) {
+    // Slant range to flat ground at world z = 0 along the body's down axis.
+    const double cos_tilt = (truth->q_world_body * Vec3::UnitZ()).z();
+    const double h = truth->p_world_m.z();
+    if (cos_tilt > 0.1 && h > 0.0) {
+      DistanceSensor ds;
+      ds.time_boot_ms = boot_ms;
+      ds.min_distance_cm = 10;
+      ds.max_distance_cm = 1200;
+      ds.current_distance_cm = sat<uint16_t>(h / cos_tilt * 100.0);
+      ds.type = MAV_DISTANCE_SENSOR_LASER;
+      ds.orientation = MAV_SENSOR_ROTATION_PITCH_270;
+      ds.covariance_cm_2 = 255;  // unknown
+      send(ds);
+    }
+    next_distance_ns_ = now_ns + period_ns(options_.distance_sensor_rate_hz);
+  }
 }
 
 void SimFc::handle(const Frame& f, const Message& msg, int64_t now_ns) {

@@ -42,6 +42,8 @@ struct SimFcOptions {
   int32_t home_lat_degE7{473977420};  ///< GLOBAL_POSITION_INT origin latitude
   int32_t home_lon_degE7{85455940};   ///< origin longitude
   int32_t home_alt_mm{488000};        ///< origin MSL altitude
+  /// The FC's own downward rangefinder streamed as DISTANCE_SENSOR (orientation 25); 0 = none.
+  double distance_sensor_rate_hz{0.0};
 };
 
 /// One message the simulated FC received.
@@ -66,6 +68,11 @@ class SimFc {
   void on_bytes(std::span<const uint8_t> bytes, int64_t now_ns);
   /// FC boot time [ns] at local time t_ns.
   [[nodiscard]] int64_t fc_time_ns(int64_t t_ns) const { return t_ns + options_.clock_offset_ns; }
+  /// Turns the FC's rangefinder stream off and on again (a dead sensor, for fault tests).
+  void set_distance_sensor(bool on) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    distance_sensor_on_ = on;
+  }
   /// Sets a parameter the FC knows (value, MAV_PARAM_TYPE).
   void set_param(const std::string& name, double value, uint8_t type);
   /// Current value of a parameter, if known.
@@ -100,6 +107,8 @@ class SimFc {
   int64_t next_imu_ns_{0};
   int64_t next_attitude_ns_{0};
   int64_t next_position_ns_{0};
+  int64_t next_distance_ns_{0};
+  bool distance_sensor_on_{true};
   std::map<std::string, std::pair<double, uint8_t>> params_;
   std::vector<SimFcReceived> received_;
   std::vector<msp::Frame> msp_received_;

@@ -383,5 +383,92 @@ TEST(ServiceOnSimulator, InvalidConfigRefusedAndOldKept) {
   std::filesystem::remove_all(dir);
 }
 
+TEST(ServiceOnSimulator, FcRelayedRangefinderScalesFlowAndItsSilenceFlipsToDegraded) {
+  const Clock& clock = MonotonicClock::instance();
+  const auto dir = temp_dir();
+  ASSERT_FALSE(dir.empty());
+  SimWorldOptions wo;
+  wo.sim.trajectory = "figure8";
+  wo.sim.duration_s = 60.0;
+  wo.sim.speed_m_s = 0.8;
+  wo.sim.camera.width = 160;
+  wo.sim.camera.height = 120;
+  wo.sim.camera.fx = wo.sim.camera.fy = 100.0;
+  wo.sim.camera.cx = 79.5;
+  wo.sim.camera.cy = 59.5;
+  wo.sim.camera_fps = 20.0;
+  wo.sim.imu_rate_hz = 200.0;
+  wo.lead_s = 1.0;
+  wo.rangefinder = false;  // the companion has none: the FC's DISTANCE_SENSOR is the only one
+  auto world = SimWorld::create(wo);
+  ASSERT_TRUE(world) << world.error().message;
+  mavlink::SimFcOptions fo;
+  fo.firmware = mavlink::Firmware::kArduPilot;
+  fo.distance_sensor_rate_hz = 20.0;
+  auto rig = SimFcRig::start(fo, **world);
+  ASSERT_TRUE(rig) << rig.error().message;
+
+  Config config;
+  config.mode = Mode::kOpticalFlow;
+  config.rangefinder.topology = RangefinderTopology::kFc;
+  config.rangefinder.driver = RangefinderDriver::kRelay;
+  config.mavlink.url = (*rig)->companion_url();
+  config.camera.width = 160;
+  config.camera.height = 120;
+  config.data_dir = dir.string();
+  ServiceOptions so;
+  so.config = config;
+  so.sources = (*world)->sources_factory();
+  so.skip_profile_gate = true;
+  so.http_port = 0;
+  so.http_token = "test-token";
+  so.sd_notify = false;
+  Service service(so);
+  ASSERT_TRUE(service.start());
+  const int port = service.http_port();
+
+  nlohmann::json h;
+  ASSERT_TRUE(wait_for(
+      [&] {
+        h = get_health(port);
+        return h.is_object() && h["estimatorState"] == "converged" &&
+               h["flowScaleSource"] == "rangefinder";
+      },
+      20s))
+      << h.dump(2);
+  EXPECT_EQ(h["mode"], "optical_flow");
+  const auto* rc = find_check(h["preArmReport"], "rangefinder");
+  ASSERT_NE(rc, nullptr);
+  EXPECT_EQ((*rc)["severity"], "ok");
+  ASSERT_TRUE(h["flowDistanceM"].is_number());
+  const double truth_h = (*world)->truth_at(clock.now_ns()).height_m;
+  EXPECT_NEAR(h["flowDistanceM"].get<double>(), truth_h, 0.3);
+  // The FC's own reading is not sent back to it.
+  for (const auto& r : (*rig)->fc().received()) {
+    EXPECT_FALSE(std::holds_alternative<mavlink::DistanceSensor>(r.msg))
+        << "echoed DISTANCE_SENSOR from component " << int{r.frame.compid};
+  }
+
+  // The FC's rangefinder goes silent: optical_flow runs degraded, and comes back with it.
+  (*rig)->fc().set_distance_sensor(false);
+  ASSERT_TRUE(wait_for(
+      [&] {
+        h = get_health(port);
+        return h.is_object() && h["mode"] == "optical_flow_degraded";
+      },
+      10s))
+      << h.dump(2);
+  (*rig)->fc().set_distance_sensor(true);
+  ASSERT_TRUE(wait_for(
+      [&] {
+        h = get_health(port);
+        return h.is_object() && h["mode"] == "optical_flow";
+      },
+      10s))
+      << h.dump(2);
+  service.stop();
+  std::filesystem::remove_all(dir);
+}
+
 }  // namespace
 }  // namespace vn::app
