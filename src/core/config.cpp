@@ -9,6 +9,8 @@
 #include <sstream>
 #include <utility>
 
+#include "core/link_url.hpp"
+
 namespace vn {
 namespace {
 
@@ -28,7 +30,8 @@ constexpr std::array<Named<Mode>, 7> kModeNames{{
     {Mode::kVio, "vio"},
     {Mode::kHybridOfPlusVio, "hybrid_of_plus_vio"},
 }};
-constexpr std::array<Named<CameraBus>, 2> kBusNames{{{CameraBus::kUvc, "uvc"}, {CameraBus::kCsi, "csi"}}};
+constexpr std::array<Named<CameraBus>, 2> kBusNames{
+    {{CameraBus::kUvc, "uvc"}, {CameraBus::kCsi, "csi"}}};
 constexpr std::array<Named<CameraOrientation>, 4> kOrientationNames{{
     {CameraOrientation::kAuto, "auto"},
     {CameraOrientation::kDownward, "downward"},
@@ -49,8 +52,8 @@ constexpr std::array<Named<RangefinderDriver>, 6> kDriverNames{{
     {RangefinderDriver::kVl53l1x, "vl53l1x"},
     {RangefinderDriver::kRelay, "relay"},
 }};
-constexpr std::array<Named<Firmware>, 3> kFirmwareNames{{
-    {Firmware::kArdupilot, "ardupilot"}, {Firmware::kPx4, "px4"}, {Firmware::kInav, "inav"}}};
+constexpr std::array<Named<Firmware>, 3> kFirmwareNames{
+    {{Firmware::kArduPilot, "ardupilot"}, {Firmware::kPx4, "px4"}, {Firmware::kInav, "inav"}}};
 constexpr std::array<Named<ImuSourceKind>, 4> kImuNames{{
     {ImuSourceKind::kAuto, "auto"},
     {ImuSourceKind::kMavlinkRawImu, "mavlink_raw_imu"},
@@ -84,12 +87,8 @@ std::optional<E> value_of(const std::array<Named<E>, N>& table, std::string_view
   return std::nullopt;
 }
 
-constexpr std::array<int, 13> kStandardBauds{9600,   19200,  38400,  57600,   115200,
-                                             230400, 460800, 500000, 576000,  921600,
-                                             1000000, 1500000, 2000000};
-
 bool is_standard_baud(int baud) {
-  return std::find(kStandardBauds.begin(), kStandardBauds.end(), baud) != kStandardBauds.end();
+  return baud > 0 && is_supported_baud(static_cast<uint32_t>(baud));
 }
 
 // A device path the service may open: absolute, under /dev, no traversal, printable.
@@ -106,56 +105,21 @@ std::optional<std::string> device_path_problem(const std::string& path, bool all
   }
   for (const char c : path) {
     const auto u = static_cast<unsigned char>(c);
-    if (u <= 0x20 || u >= 0x7f) return fmt::format("contains a space or control character: '{}'", path);
+    if (u <= 0x20 || u >= 0x7f)
+      return fmt::format("contains a space or control character: '{}'", path);
   }
   return std::nullopt;
 }
 
-std::optional<int> parse_port(std::string_view s) {
-  int port = 0;
-  const auto* end = s.data() + s.size();
-  auto [ptr, ec] = std::from_chars(s.data(), end, port);
-  if (ec != std::errc{} || ptr != end || port < 1 || port > 65535) return std::nullopt;
-  return port;
-}
-
-// Structural check of a MAVLink link URL (the mavlink module opens it; here we only refuse what
-// can never work, so a typo is caught at load time rather than at first connect).
+// A MAVLink link URL: the one parser (core/link_url) decides the syntax; config adds that a
+// serial device must be a safe path under /dev, so a typo is caught at load time, not at connect.
 std::optional<std::string> link_url_problem(const std::string& url) {
-  const auto host_port = [](std::string_view rest) -> std::optional<std::string> {
-    const auto colon = rest.rfind(':');
-    if (colon == std::string_view::npos || colon == 0) {
-      return fmt::format("expected host:port, got '{}'", rest);
-    }
-    if (!parse_port(rest.substr(colon + 1))) {
-      return fmt::format("port must be 1–65535, got '{}'", rest.substr(colon + 1));
-    }
-    return std::nullopt;
-  };
-  const std::string_view u = url;
-  if (u.rfind("serial:", 0) == 0) {
-    const auto rest = u.substr(7);
-    const auto colon = rest.rfind(':');
-    if (colon == std::string_view::npos) return fmt::format("serial URL needs serial:/dev/X:BAUD, got '{}'", url);
-    if (auto p = device_path_problem(std::string(rest.substr(0, colon)), false)) return "serial device " + *p;
-    int baud = 0;
-    const auto b = rest.substr(colon + 1);
-    auto [ptr, ec] = std::from_chars(b.data(), b.data() + b.size(), baud);
-    if (ec != std::errc{} || ptr != b.data() + b.size() || !is_standard_baud(baud)) {
-      return fmt::format("serial baud must be a standard rate (9600…2000000), got '{}'", b);
-    }
-    return std::nullopt;
+  auto parsed = parse_link_url(url);
+  if (!parsed) return parsed.error().message;
+  if (parsed->kind == LinkKind::kSerial) {
+    if (auto p = device_path_problem(parsed->path, false)) return "serial device " + *p;
   }
-  for (std::string_view scheme : {"udp://", "udpin://", "tcp://"}) {
-    if (u.rfind(scheme, 0) == 0) return host_port(u.substr(scheme.size()));
-  }
-  if (u.rfind("unix:", 0) == 0) {
-    const auto path = u.substr(5);
-    if (path.empty() || path.front() != '/') return fmt::format("unix socket path must be absolute, got '{}'", path);
-    return std::nullopt;
-  }
-  return fmt::format("unknown scheme in '{}'; allowed: serial:/dev/X:BAUD, udp://host:port, "
-                     "udpin://host:port, tcp://host:port, unix:/path", url);
+  return std::nullopt;
 }
 
 // Walks a YAML tree, converting values and recording every problem with its dotted path.
@@ -175,13 +139,15 @@ class Reader {
       if (std::find(known.begin(), known.end(), key) == known.end()) {
         std::string allowed;
         for (auto k : known) allowed += (allowed.empty() ? "" : ", ") + std::string(k);
-        issues.push_back({join(path, key), fmt::format("unknown field; allowed here: {}", allowed)});
+        issues.push_back(
+            {join(path, key), fmt::format("unknown field; allowed here: {}", allowed)});
       }
     }
     return true;
   }
 
-  void read_string(const YAML::Node& parent, const std::string& path, const char* key, std::string& out) {
+  void read_string(const YAML::Node& parent, const std::string& path, const char* key,
+                   std::string& out) {
     const auto node = parent[key];
     if (!node) return;
     if (!node.IsScalar()) {
@@ -202,9 +168,10 @@ class Reader {
     try {
       out = node.as<T>();
     } catch (const YAML::Exception&) {
-      issues.push_back({join(path, key), fmt::format("must be {}, got '{}'",
-                                                     std::is_integral_v<T> ? "an integer" : "a number",
-                                                     node.Scalar())});
+      issues.push_back(
+          {join(path, key),
+           fmt::format("must be {}, got '{}'", std::is_integral_v<T> ? "an integer" : "a number",
+                       node.Scalar())});
     }
   }
 
@@ -215,15 +182,37 @@ class Reader {
     if (!node) return;
     const auto value = node.IsScalar() ? value_of(table, node.Scalar()) : std::nullopt;
     if (!value) {
-      issues.push_back({join(path, key), fmt::format("must be one of {}, got '{}'", allowed_names(table),
-                                                     node.IsScalar() ? node.Scalar() : "<non-scalar>")});
+      issues.push_back(
+          {join(path, key), fmt::format("must be one of {}, got '{}'", allowed_names(table),
+                                        node.IsScalar() ? node.Scalar() : "<non-scalar>")});
       return;
     }
     out = *value;
   }
 
+  // A rate that may be `auto` (unset: the firmware's default) or a number.
+  void read_rate(const YAML::Node& parent, const std::string& path, const char* key,
+                 std::optional<double>& out) {
+    const auto node = parent[key];
+    if (!node) return;
+    if (node.IsScalar() && node.Scalar() == "auto") {
+      out.reset();
+      return;
+    }
+    double v = 0;
+    const auto before = issues.size();
+    read_number(parent, path, key, v);
+    if (issues.size() == before) {
+      out = v;
+    } else {
+      issues.back().message += " or 'auto'";
+    }
+  }
+
   void read_camera(const YAML::Node& node, const std::string& path, CameraConfig& cam) {
-    if (!expect_map(node, path, {"device", "bus", "orientation", "width", "height", "fps", "mount_rotation"})) return;
+    if (!expect_map(node, path,
+                    {"device", "bus", "orientation", "width", "height", "fps", "mount_rotation"}))
+      return;
     read_string(node, path, "device", cam.device);
     read_enum(node, path, "bus", kBusNames, cam.bus);
     read_enum(node, path, "orientation", kOrientationNames, cam.orientation);
@@ -245,14 +234,84 @@ class Reader {
   }
 };
 
-void check_range(std::vector<ConfigIssue>& issues, const std::string& field, double value, double lo,
-                 double hi) {
+void check_range(std::vector<ConfigIssue>& issues, const std::string& field, double value,
+                 double lo, double hi) {
   if (!(value >= lo && value <= hi)) {  // also catches NaN
     issues.push_back({field, fmt::format("must be in [{}, {}], got {}", lo, hi, value)});
   }
 }
 
-void validate_camera(std::vector<ConfigIssue>& issues, const std::string& path, const CameraConfig& cam) {
+// Per-firmware bounds of each stream (DESIGN §6): the upper ones are what the autopilot can use,
+// the lower ones keep the stream inside its timeout with margin.
+struct RateRule {
+  double lo;
+  double hi;
+  const char* why;  // shown when the value is out of range; nullptr: the stream does not exist
+};
+
+RateRule flow_rule(Firmware fw) {
+  switch (fw) {
+    case Firmware::kArduPilot:
+      return {4, 20, "EKF3 drops flow samples closer than 50 ms"};
+    case Firmware::kPx4:
+      return {4, 200, "PX4 sums windows; above the camera rate nothing changes"};
+    case Firmware::kInav:
+      return {10, 200, "iNav times optic flow out after 200 ms"};
+  }
+  return {4, 200, ""};
+}
+
+RateRule distance_rule(Firmware fw) {
+  switch (fw) {
+    case Firmware::kArduPilot:
+      return {4, 100, "ArduPilot's MAVLink rangefinder times out after 500 ms"};
+    case Firmware::kPx4:
+      return {0, 0, nullptr};  // the distance rides inside OPTICAL_FLOW_RAD
+    case Firmware::kInav:
+      return {10, 200, "iNav times the rangefinder out after 200 ms"};
+  }
+  return {4, 100, ""};
+}
+
+RateRule vio_rule(Firmware fw) {
+  switch (fw) {
+    case Firmware::kArduPilot:
+      return {4, 200, "ArduPilot marks the source unhealthy after 300 ms without data"};
+    case Firmware::kPx4:
+      return {10, 200, "PX4 will not start vision fusion across gaps over 200 ms"};
+    case Firmware::kInav:
+      return {0, 0, nullptr};  // iNav has no vision input
+  }
+  return {4, 200, ""};
+}
+
+void check_rate(std::vector<ConfigIssue>& issues, const char* field,
+                const std::optional<double>& hz, Firmware fw, RateRule rule,
+                const char* absent_reason) {
+  if (!hz) return;
+  if (rule.why == nullptr) {
+    issues.push_back({field, fmt::format("firmware.type {} has no such stream ({}); leave it unset "
+                                         "or 'auto', got {}",
+                                         to_string(fw), absent_reason, *hz)});
+    return;
+  }
+  if (!(*hz >= rule.lo && *hz <= rule.hi)) {  // also catches NaN
+    issues.push_back({field, fmt::format("must be in [{}, {}] for firmware.type {} ({}), got {}",
+                                         rule.lo, rule.hi, to_string(fw), rule.why, *hz)});
+  }
+}
+
+void validate_rates(std::vector<ConfigIssue>& issues, const Config& c) {
+  const auto& r = c.mavlink.rates;
+  check_rate(issues, "mavlink.rates.flow_hz", r.flow_hz, c.firmware, flow_rule(c.firmware), "");
+  check_rate(issues, "mavlink.rates.distance_hz", r.distance_hz, c.firmware,
+             distance_rule(c.firmware), "PX4 takes the distance inside OPTICAL_FLOW_RAD");
+  check_rate(issues, "mavlink.rates.vio_hz", r.vio_hz, c.firmware, vio_rule(c.firmware),
+             "iNav has no vision position input");
+}
+
+void validate_camera(std::vector<ConfigIssue>& issues, const std::string& path,
+                     const CameraConfig& cam) {
   if (cam.bus == CameraBus::kUvc) {
     if (auto p = device_path_problem(cam.device, true)) issues.push_back({path + ".device", *p});
   } else if (cam.device != "auto" && cam.device.empty()) {
@@ -278,17 +337,54 @@ const std::vector<Mode>& all_modes() {
   return modes;
 }
 
-std::string_view to_string(Mode mode) { return name_of(kModeNames, mode); }
-std::string_view to_string(CameraBus v) { return name_of(kBusNames, v); }
-std::string_view to_string(CameraOrientation v) { return name_of(kOrientationNames, v); }
-std::string_view to_string(RangefinderTopology v) { return name_of(kTopologyNames, v); }
-std::string_view to_string(RangefinderDriver v) { return name_of(kDriverNames, v); }
-std::string_view to_string(Firmware v) { return name_of(kFirmwareNames, v); }
-std::string_view to_string(ImuSourceKind v) { return name_of(kImuNames, v); }
+std::string_view to_string(Mode mode) {
+  return name_of(kModeNames, mode);
+}
+std::string_view to_string(CameraBus v) {
+  return name_of(kBusNames, v);
+}
+std::string_view to_string(CameraOrientation v) {
+  return name_of(kOrientationNames, v);
+}
+std::string_view to_string(RangefinderTopology v) {
+  return name_of(kTopologyNames, v);
+}
+std::string_view to_string(RangefinderDriver v) {
+  return name_of(kDriverNames, v);
+}
+std::string_view to_string(Firmware v) {
+  return name_of(kFirmwareNames, v);
+}
+std::string_view to_string(ImuSourceKind v) {
+  return name_of(kImuNames, v);
+}
 
 Result<Mode> parse_mode(std::string_view name) {
   if (auto m = value_of(kModeNames, name)) return *m;
-  return fail(ErrorCode::kInvalidArgument, "mode: must be one of {}, got '{}'", allowed_names(kModeNames), name);
+  return fail(ErrorCode::kInvalidArgument, "mode: must be one of {}, got '{}'",
+              allowed_names(kModeNames), name);
+}
+
+Result<Firmware> parse_firmware(std::string_view name) {
+  if (auto f = value_of(kFirmwareNames, name)) return *f;
+  return fail(ErrorCode::kInvalidArgument, "firmware.type: must be one of {}, got '{}'",
+              allowed_names(kFirmwareNames), name);
+}
+
+MavlinkRates default_rates(Firmware firmware) {
+  MavlinkRates r;
+  if (firmware == Firmware::kArduPilot)
+    r.flow_hz = 20.0;  // EKF3: samples < 50 ms apart are dropped
+  return r;
+}
+
+MavlinkRates resolved_rates(const Config& config) {
+  MavlinkRates r = default_rates(config.firmware);
+  const auto& set = config.mavlink.rates;
+  if (set.flow_hz) r.flow_hz = set.flow_hz;
+  if (set.distance_hz) r.distance_hz = set.distance_hz;
+  if (set.vio_hz) r.vio_hz = set.vio_hz;
+  return r;
 }
 
 bool is_vio_mode(Mode mode) {
@@ -297,7 +393,8 @@ bool is_vio_mode(Mode mode) {
 }
 
 bool is_flow_mode(Mode mode) {
-  return mode == Mode::kOpticalFlow || mode == Mode::kOpticalFlowDegraded || mode == Mode::kHybridOfPlusVio;
+  return mode == Mode::kOpticalFlow || mode == Mode::kOpticalFlowDegraded ||
+         mode == Mode::kHybridOfPlusVio;
 }
 
 std::vector<ConfigIssue> validate(const Config& c) {
@@ -307,19 +404,23 @@ std::vector<ConfigIssue> validate(const Config& c) {
 
   // Rangefinder.
   if (c.rangefinder.device != "auto") {
-    if (auto p = device_path_problem(c.rangefinder.device, true)) issues.push_back({"rangefinder.device", *p});
+    if (auto p = device_path_problem(c.rangefinder.device, true))
+      issues.push_back({"rangefinder.device", *p});
   }
   if (!is_standard_baud(c.rangefinder.baud)) {
-    issues.push_back({"rangefinder.baud", fmt::format("must be a standard rate (9600…2000000), got {}", c.rangefinder.baud)});
+    issues.push_back(
+        {"rangefinder.baud",
+         fmt::format("must be a standard rate (9600…4000000), got {}", c.rangefinder.baud)});
   }
   const bool companion_owned = c.rangefinder.topology == RangefinderTopology::kCompanion ||
                                c.rangefinder.topology == RangefinderTopology::kBoth;
   if (companion_owned && (c.rangefinder.driver == RangefinderDriver::kNone ||
                           c.rangefinder.driver == RangefinderDriver::kRelay)) {
-    issues.push_back({"rangefinder.driver",
-                      fmt::format("topology '{}' needs a companion-side driver (auto, tfluna, lidarlite, "
-                                  "vl53l1x), got '{}'",
-                                  to_string(c.rangefinder.topology), to_string(c.rangefinder.driver))});
+    issues.push_back(
+        {"rangefinder.driver",
+         fmt::format("topology '{}' needs a companion-side driver (auto, tfluna, lidarlite, "
+                     "vl53l1x), got '{}'",
+                     to_string(c.rangefinder.topology), to_string(c.rangefinder.driver))});
   }
 
   // MAVLink.
@@ -330,12 +431,15 @@ std::vector<ConfigIssue> validate(const Config& c) {
   check_range(issues, "mavlink.flow_component_id", c.mavlink.flow_component_id, 1, 255);
   check_range(issues, "mavlink.vio_component_id", c.mavlink.vio_component_id, 1, 255);
   if (c.mavlink.flow_component_id == c.mavlink.vio_component_id) {
-    issues.push_back({"mavlink.vio_component_id",
-                      fmt::format("must differ from mavlink.flow_component_id ({})", c.mavlink.flow_component_id)});
+    issues.push_back(
+        {"mavlink.vio_component_id", fmt::format("must differ from mavlink.flow_component_id ({})",
+                                                 c.mavlink.flow_component_id)});
   }
   if (c.mavlink.flow_component_id == c.mavlink.fc_component_id) {
     issues.push_back({"mavlink.flow_component_id", "must differ from mavlink.fc_component_id"});
   }
+
+  validate_rates(issues, c);
 
   // IMU.
   if (c.imu.device != "auto") {
@@ -346,7 +450,8 @@ std::vector<ConfigIssue> validate(const Config& c) {
   check_range(issues, "http.port", c.http.port, 1, 65535);
   if (c.http.bind.empty()) issues.push_back({"http.bind", "must be an address such as 127.0.0.1"});
   if (c.http.token_file.empty() || c.http.token_file.front() != '/') {
-    issues.push_back({"http.token_file", fmt::format("must be an absolute path, got '{}'", c.http.token_file)});
+    issues.push_back(
+        {"http.token_file", fmt::format("must be an absolute path, got '{}'", c.http.token_file)});
   }
   if (c.data_dir.empty() || c.data_dir.front() != '/') {
     issues.push_back({"data_dir", fmt::format("must be an absolute path, got '{}'", c.data_dir)});
@@ -356,13 +461,15 @@ std::vector<ConfigIssue> validate(const Config& c) {
 
   // Cross-field rules (DESIGN §4).
   if (c.firmware == Firmware::kInav && is_vio_mode(c.mode)) {
-    issues.push_back({"mode", fmt::format("'{}' is not possible with firmware.type inav (iNav has no vision "
-                                          "position input); allowed with inav: off, optical_flow, "
-                                          "optical_flow_degraded",
-                                          to_string(c.mode))});
+    issues.push_back(
+        {"mode", fmt::format("'{}' is not possible with firmware.type inav (iNav has no vision "
+                             "position input); allowed with inav: off, optical_flow, "
+                             "optical_flow_degraded",
+                             to_string(c.mode))});
   }
   if ((c.mode == Mode::kOpticalFlow || c.mode == Mode::kOpticalFlowDegraded) &&
-      (c.camera.orientation == CameraOrientation::kForward || c.camera.orientation == CameraOrientation::kSide)) {
+      (c.camera.orientation == CameraOrientation::kForward ||
+       c.camera.orientation == CameraOrientation::kSide)) {
     issues.push_back({"camera.orientation",
                       fmt::format("mode '{}' needs a downward camera (auto or downward), got '{}'",
                                   to_string(c.mode), to_string(c.camera.orientation))});
@@ -379,18 +486,20 @@ std::vector<ConfigIssue> validate(const Config& c) {
       const auto& a = c.camera;
       const auto& b = *c.secondary_camera;
       if (a.device == b.device) {
-        issues.push_back({"secondary_camera.device",
-                          fmt::format("must be a different camera from camera.device ('{}')", a.device)});
+        issues.push_back(
+            {"secondary_camera.device",
+             fmt::format("must be a different camera from camera.device ('{}')", a.device)});
       }
       const bool opposite = (a.orientation == CameraOrientation::kForward &&
                              b.orientation == CameraOrientation::kDownward) ||
                             (a.orientation == CameraOrientation::kDownward &&
                              b.orientation == CameraOrientation::kForward);
       if (!opposite) {
-        issues.push_back({"secondary_camera.orientation",
-                          fmt::format("hybrid needs one forward and one downward camera, got camera '{}' "
-                                      "and secondary_camera '{}'",
-                                      to_string(a.orientation), to_string(b.orientation))});
+        issues.push_back(
+            {"secondary_camera.orientation",
+             fmt::format("hybrid needs one forward and one downward camera, got camera '{}' "
+                         "and secondary_camera '{}'",
+                         to_string(a.orientation), to_string(b.orientation))});
       }
     }
   }
@@ -402,15 +511,16 @@ Result<Config> parse_config(std::string_view yaml_text) {
   try {
     root = YAML::Load(std::string(yaml_text));
   } catch (const YAML::Exception& e) {
-    return fail(ErrorCode::kParse, "config is not valid YAML: line {}, column {}: {}", e.mark.line + 1,
-                e.mark.column + 1, e.msg);
+    return fail(ErrorCode::kParse, "config is not valid YAML: line {}, column {}: {}",
+                e.mark.line + 1, e.mark.column + 1, e.msg);
   }
   Config c;
   Reader r;
   if (root.IsNull()) return fail(ErrorCode::kParse, "config is empty");
   try {
-    if (r.expect_map(root, "", {"mode", "camera", "secondary_camera", "rangefinder", "firmware", "mavlink",
-                                "imu", "http", "output_rate_hz", "flow_quality_min", "data_dir"})) {
+    if (r.expect_map(root, "",
+                     {"mode", "camera", "secondary_camera", "rangefinder", "firmware", "mavlink",
+                      "imu", "http", "output_rate_hz", "flow_quality_min", "data_dir"})) {
       r.read_enum(root, "", "mode", kModeNames, c.mode);
       if (const auto cam = root["camera"]) r.read_camera(cam, "camera", c.camera);
       if (const auto cam2 = root["secondary_camera"]; cam2 && !cam2.IsNull()) {
@@ -426,17 +536,26 @@ Result<Config> parse_config(std::string_view yaml_text) {
         }
       }
       if (const auto fw = root["firmware"]) {
-        if (r.expect_map(fw, "firmware", {"type"})) r.read_enum(fw, "firmware", "type", kFirmwareNames, c.firmware);
+        if (r.expect_map(fw, "firmware", {"type"}))
+          r.read_enum(fw, "firmware", "type", kFirmwareNames, c.firmware);
       }
       if (const auto ml = root["mavlink"]) {
-        if (r.expect_map(ml, "mavlink", {"url", "system_id", "fc_system_id", "fc_component_id",
-                                         "flow_component_id", "vio_component_id"})) {
+        if (r.expect_map(ml, "mavlink",
+                         {"url", "system_id", "fc_system_id", "fc_component_id",
+                          "flow_component_id", "vio_component_id", "rates"})) {
           r.read_string(ml, "mavlink", "url", c.mavlink.url);
           r.read_number(ml, "mavlink", "system_id", c.mavlink.system_id);
           r.read_number(ml, "mavlink", "fc_system_id", c.mavlink.fc_system_id);
           r.read_number(ml, "mavlink", "fc_component_id", c.mavlink.fc_component_id);
           r.read_number(ml, "mavlink", "flow_component_id", c.mavlink.flow_component_id);
           r.read_number(ml, "mavlink", "vio_component_id", c.mavlink.vio_component_id);
+          if (const auto rates = ml["rates"]) {
+            if (r.expect_map(rates, "mavlink.rates", {"flow_hz", "distance_hz", "vio_hz"})) {
+              r.read_rate(rates, "mavlink.rates", "flow_hz", c.mavlink.rates.flow_hz);
+              r.read_rate(rates, "mavlink.rates", "distance_hz", c.mavlink.rates.distance_hz);
+              r.read_rate(rates, "mavlink.rates", "vio_hz", c.mavlink.rates.vio_hz);
+            }
+          }
         }
       }
       if (const auto imu = root["imu"]) {
@@ -463,7 +582,8 @@ Result<Config> parse_config(std::string_view yaml_text) {
   auto issues = std::move(r.issues);
   if (issues.empty()) issues = validate(c);
   if (!issues.empty()) {
-    std::string msg = fmt::format("config has {} problem{}:", issues.size(), issues.size() == 1 ? "" : "s");
+    std::string msg =
+        fmt::format("config has {} problem{}:", issues.size(), issues.size() == 1 ? "" : "s");
     for (const auto& i : issues) msg += fmt::format("\n  {}: {}", i.field, i.message);
     return fail(ErrorCode::kInvalidArgument, "{}", msg);
   }
@@ -478,12 +598,23 @@ Result<Config> load_config_file(const std::filesystem::path& path) {
   if (in.bad()) return fail(ErrorCode::kIo, "cannot read config file '{}'", path.string());
   auto parsed = parse_config(ss.str());
   if (!parsed) {
-    return tl::unexpected(Error{parsed.error().code, fmt::format("{}: {}", path.string(), parsed.error().message)});
+    return tl::unexpected(
+        Error{parsed.error().code, fmt::format("{}: {}", path.string(), parsed.error().message)});
   }
   return parsed;
 }
 
 namespace {
+// Unset rates stay `auto` so a later firmware change still picks that firmware's default.
+void emit_rate(YAML::Emitter& e, const char* key, const std::optional<double>& hz) {
+  e << YAML::Key << key << YAML::Value;
+  if (hz) {
+    e << *hz;
+  } else {
+    e << "auto";
+  }
+}
+
 void emit_camera(YAML::Emitter& e, const CameraConfig& cam) {
   e << YAML::BeginMap;
   e << YAML::Key << "device" << YAML::Value << cam.device;
@@ -525,6 +656,11 @@ std::string to_yaml(const Config& c) {
   e << YAML::Key << "fc_component_id" << YAML::Value << c.mavlink.fc_component_id;
   e << YAML::Key << "flow_component_id" << YAML::Value << c.mavlink.flow_component_id;
   e << YAML::Key << "vio_component_id" << YAML::Value << c.mavlink.vio_component_id;
+  e << YAML::Key << "rates" << YAML::Value << YAML::BeginMap;
+  emit_rate(e, "flow_hz", c.mavlink.rates.flow_hz);
+  emit_rate(e, "distance_hz", c.mavlink.rates.distance_hz);
+  emit_rate(e, "vio_hz", c.mavlink.rates.vio_hz);
+  e << YAML::EndMap;
   e << YAML::EndMap;
   e << YAML::Key << "imu" << YAML::Value << YAML::BeginMap;
   e << YAML::Key << "source" << YAML::Value << std::string(to_string(c.imu.source));
@@ -540,7 +676,8 @@ std::string to_yaml(const Config& c) {
   return std::string(e.c_str()) + "\n";
 }
 
-ConfigStore::ConfigStore(Config initial) : current_(std::make_shared<const Config>(std::move(initial))) {}
+ConfigStore::ConfigStore(Config initial)
+    : current_(std::make_shared<const Config>(std::move(initial))) {}
 
 std::shared_ptr<const Config> ConfigStore::current() const {
   std::lock_guard lock(mutex_);
@@ -563,7 +700,8 @@ Status ConfigStore::replace(const Config& candidate) {
 Status ConfigStore::reload(const std::filesystem::path& path) {
   auto loaded = load_config_file(path);
   if (!loaded) {
-    return fail(loaded.error().code, "config reload failed, keeping the previous one: {}", loaded.error().message);
+    return fail(loaded.error().code, "config reload failed, keeping the previous one: {}",
+                loaded.error().message);
   }
   return replace(*loaded);
 }

@@ -41,7 +41,13 @@ enum class CameraBus { kUvc, kCsi };
 enum class CameraOrientation { kAuto, kDownward, kForward, kSide };
 enum class RangefinderTopology { kCompanion, kFc, kBoth, kNone };
 enum class RangefinderDriver { kAuto, kNone, kTfluna, kLidarlite, kVl53l1x, kRelay };
-enum class Firmware { kArdupilot, kPx4, kInav };
+/// Which autopilot firmware we talk to (config `firmware.type`); the mavlink module uses this one.
+enum class Firmware {
+  kArduPilot,
+  kArdupilot = kArduPilot,  ///< older spelling, kept until every caller says kArduPilot
+  kPx4,
+  kInav,
+};
 enum class ImuSourceKind { kAuto, kMavlinkRawImu, kMavlinkScaledImu2, kBmi088I2c };
 
 std::string_view to_string(CameraBus v);
@@ -50,34 +56,51 @@ std::string_view to_string(RangefinderTopology v);
 std::string_view to_string(RangefinderDriver v);
 std::string_view to_string(Firmware v);
 std::string_view to_string(ImuSourceKind v);
+/// Parses a firmware name ("ardupilot", "px4", "inav"); the error lists the allowed names.
+Result<Firmware> parse_firmware(std::string_view name);
 
 /// One camera: where it is, how it is mounted, what to ask it for.
 struct CameraConfig {
-  std::string device{"auto"};  ///< "auto" or an absolute path under /dev (e.g. /dev/video0)
+  std::string device{"auto"};      ///< "auto" or an absolute path under /dev (e.g. /dev/video0)
   CameraBus bus{CameraBus::kUvc};  ///< USB (UVC, V4L2) or CSI (libcamera)
   CameraOrientation orientation{CameraOrientation::kAuto};  ///< where the optical axis points
-  int width{640};    ///< requested width [px], 64–4096
-  int height{480};   ///< requested height [px], 48–4096
-  double fps{30.0};  ///< requested frame rate [Hz], 1–240
-  std::array<double, 3> mount_rpy_deg{0.0, 0.0, 0.0};  ///< extra mount rotation roll/pitch/yaw [deg], each −180…180
+  int width{640};                                           ///< requested width [px], 64–4096
+  int height{480};                                          ///< requested height [px], 48–4096
+  double fps{30.0};                                         ///< requested frame rate [Hz], 1–240
+  std::array<double, 3> mount_rpy_deg{
+      0.0, 0.0, 0.0};  ///< extra mount rotation roll/pitch/yaw [deg], each −180…180
 };
 
 /// The rangefinder and who owns it.
 struct RangefinderConfig {
   RangefinderTopology topology{RangefinderTopology::kCompanion};  ///< which computer reads it
-  RangefinderDriver driver{RangefinderDriver::kAuto};  ///< companion-side driver
+  RangefinderDriver driver{RangefinderDriver::kAuto};             ///< companion-side driver
   std::string device{"auto"};  ///< "auto", a serial port (/dev/ttyS0) or an I2C bus (/dev/i2c-1)
   int baud{115200};            ///< serial baud for UART sensors
 };
 
+/// Send rate of each outgoing stream [Hz]; unset (YAML `auto`) = the firmware's default, see
+/// resolved_rates(). A stream sends a sample once 0.9/rate s have passed since the last one.
+struct MavlinkRates {
+  std::optional<double> flow_hz;  ///< flow messages; ArduPilot 4–20 (EKF3 drops samples < 50 ms
+                                  ///< apart), PX4 4–200, iNav 10–200
+  std::optional<double> distance_hz;  ///< companion DISTANCE_SENSOR / MSP rangefinder; ArduPilot
+                                      ///< 4–100, iNav 10–200, PX4: not a stream
+  std::optional<double> vio_hz;  ///< VIO messages; ArduPilot 4–200 (unhealthy after 300 ms), PX4
+                                 ///< 10–200 (no fusion across 200 ms gaps)
+};
+
 /// The link to the flight controller.
 struct MavlinkConfig {
-  std::string url{"serial:/dev/ttyAMA0:921600"};  ///< serial:/dev/X:BAUD, udp://h:p, udpin://h:p, tcp://h:p, unix:/path
-  int system_id{1};            ///< our MAVLink system id (normally the vehicle's), 1–255
-  int fc_system_id{1};         ///< the autopilot's system id; inbound from others is ignored, 1–255
-  int fc_component_id{1};      ///< the autopilot's component id, 1–255
-  int flow_component_id{198};  ///< component that sends flow (design default; MAVLink registers 198 as PAIRING_MANAGER)
+  std::string url{"serial:/dev/ttyAMA0:921600"};  ///< serial:/dev/X:BAUD, udp://h:p, udpin://h:p,
+                                                  ///< tcp://h:p, unix:/path
+  int system_id{1};        ///< our MAVLink system id (normally the vehicle's), 1–255
+  int fc_system_id{1};     ///< the autopilot's system id; inbound from others is ignored, 1–255
+  int fc_component_id{1};  ///< the autopilot's component id, 1–255
+  int flow_component_id{198};  ///< component that sends flow (design default; MAVLink registers 198
+                               ///< as PAIRING_MANAGER)
   int vio_component_id{197};   ///< component that sends VIO (MAV_COMP_ID_VISUAL_INERTIAL_ODOMETRY)
+  MavlinkRates rates;          ///< per-stream send rates (unset = firmware default)
 };
 
 /// Where the IMU comes from.
@@ -90,23 +113,30 @@ struct ImuConfig {
 struct HttpConfig {
   std::string bind{"127.0.0.1"};  ///< listen address (loopback by default)
   int port{8080};                 ///< TCP port, 1–65535
-  std::string token_file{"/etc/vision-nav/token"};  ///< bearer token for mutating calls (root-only file)
+  std::string token_file{
+      "/etc/vision-nav/token"};  ///< bearer token for mutating calls (root-only file)
 };
 
 /// The whole configuration.
 struct Config {
-  Mode mode{Mode::kOpticalFlow};        ///< what to estimate and send
-  CameraConfig camera;                  ///< the primary camera (downward for flow, forward for VIO)
+  Mode mode{Mode::kOpticalFlow};  ///< what to estimate and send
+  CameraConfig camera;            ///< the primary camera (downward for flow, forward for VIO)
   std::optional<CameraConfig> secondary_camera;  ///< hybrid only: the second camera
-  RangefinderConfig rangefinder;        ///< height sensor
-  Firmware firmware{Firmware::kArdupilot};  ///< which autopilot dialect to speak
-  MavlinkConfig mavlink;                ///< FC link and component ids
-  ImuConfig imu;                        ///< IMU source
-  HttpConfig http;                      ///< operator API
-  double output_rate_hz{20.0};          ///< rate of flow/VIO messages to the FC [Hz], 1–200
-  int flow_quality_min{50};             ///< flow quality gate for pre-arm and degraded state, 0–255
+  RangefinderConfig rangefinder;                 ///< height sensor
+  Firmware firmware{Firmware::kArdupilot};       ///< which autopilot dialect to speak
+  MavlinkConfig mavlink;                         ///< FC link and component ids
+  ImuConfig imu;                                 ///< IMU source
+  HttpConfig http;                               ///< operator API
+  double output_rate_hz{20.0};  ///< rate of flow/VIO messages to the FC [Hz], 1–200
+  int flow_quality_min{50};     ///< flow quality gate for pre-arm and degraded state, 0–255
   std::string data_dir{"/var/lib/vision-nav"};  ///< calibration and recordings (absolute path)
 };
+
+/// The firmware's default rate of each stream [Hz]; nullopt = every sample the estimator makes
+/// (ArduPilot flow 20 Hz; everything else unlimited: PX4 sums flow windows up to the camera rate).
+MavlinkRates default_rates(Firmware firmware);
+/// The rates in effect: the configured ones, the firmware's defaults where unset.
+MavlinkRates resolved_rates(const Config& config);
 
 /// One validation problem: the dotted field path and what is wrong with it.
 struct ConfigIssue {

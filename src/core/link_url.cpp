@@ -1,14 +1,15 @@
-#include "mavlink/link_url.hpp"
+#include "core/link_url.hpp"
 
 #include <array>
 #include <charconv>
 
-namespace vn::mavlink {
+namespace vn {
 namespace {
 
-constexpr std::array<uint32_t, 17> kBauds = {9600,    19200,   38400,   57600,   115200,  230400,
-                                             460800,  500000,  576000,  921600,  1000000, 1152000,
-                                             1500000, 2000000, 2500000, 3000000, 4000000};
+// Exactly the rates hal::baud_constant maps to a termios speed, so a URL that parses can be opened.
+constexpr std::array<uint32_t, 15> kBauds = {9600,    19200,   38400,   57600,   115200,
+                                             230400,  460800,  500000,  576000,  921600,
+                                             1000000, 1500000, 2000000, 3000000, 4000000};
 
 template <class T>
 bool parse_uint(std::string_view s, T& out) {
@@ -75,7 +76,7 @@ std::string LinkUrl::to_string() const {
     case LinkKind::kUnix:
       return fmt::format("unix:{}", path);
     default:
-      return fmt::format("{}://{}:{}", mavlink::to_string(kind), host, port);
+      return fmt::format("{}://{}:{}", vn::to_string(kind), host, port);
   }
 }
 
@@ -128,4 +129,4 @@ Result<LinkUrl> parse_link_url(std::string_view url) {
               url);
 }
 
-}  // namespace vn::mavlink
+}  // namespace vn

@@ -50,6 +50,9 @@ class TermiosSerialPort final : public SerialPort {
   [[nodiscard]] std::string path() const override { return path_; }
   /// The configured baud rate.
   [[nodiscard]] int baud() const { return baud_; }
+  /// The open descriptor, for an owner that waits on it in its own poll() together with other
+  /// fds (the MAVLink link's I/O thread); valid until this port is destroyed.
+  [[nodiscard]] int native_handle() const { return fd_; }
 
  private:
   TermiosSerialPort(int fd, std::string path, int baud)

@@ -1,4 +1,4 @@
 vn_module(mavlink
-  SOURCES generated/messages.cpp crc.cpp codec.cpp link_url.cpp link.cpp frames.cpp encoders.cpp
+  SOURCES generated/messages.cpp crc.cpp codec.cpp link.cpp frames.cpp encoders.cpp
           clock_align.cpp router.cpp params.cpp sim_fc.cpp msp/msp.cpp
-  DEPS vn_core fmt::fmt tl::expected Threads::Threads)
+  DEPS vn_core vn_hal fmt::fmt tl::expected Threads::Threads)

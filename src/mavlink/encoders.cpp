@@ -36,29 +36,44 @@ bool range_is_fresh(const RangeReading* r, int64_t now_ns, const EncoderOptions&
 }
 
 int64_t default_flow_interval(Firmware fw) {
-  return fw == Firmware::kArduPilot ? 45 * kNsPerMs : 0;
+  return min_interval_ns(default_rates(fw).flow_hz);
 }
 
 }  // namespace
 
-std::string_view to_string(Firmware fw) {
+StampClock stamp_clock(Firmware fw) {
+  // PX4: mavlink_receiver.cpp maps ODOMETRY time_usec with _mavlink_timesync.sync_stamp() and
+  // stamps flow and distance on arrival. ArduPilot:
+  // GCS_MAVLINK::correct_offboard_timestamp_usec_to_ms (JitterCorrection) learns the offset itself.
+  // iNav: MSP has no time fields.
   switch (fw) {
-    case Firmware::kArduPilot:
-      return "ardupilot";
     case Firmware::kPx4:
-      return "px4";
+    case Firmware::kArduPilot:
     case Firmware::kInav:
-      return "inav";
+      return StampClock::kCompanion;
   }
-  return "?";
+  return StampClock::kCompanion;
 }
 
-Result<Firmware> parse_firmware(std::string_view name) {
-  if (name == "ardupilot") return Firmware::kArduPilot;
-  if (name == "px4") return Firmware::kPx4;
-  if (name == "inav") return Firmware::kInav;
-  return fail(ErrorCode::kInvalidArgument, "firmware.type: '{}' is not one of ardupilot, px4, inav",
-              name);
+int64_t min_interval_ns(std::optional<double> hz) {
+  if (!hz || !(*hz > 0.0)) return 0;
+  return static_cast<int64_t>(std::llround(0.9e9 / *hz));
+}
+
+int16_t flow_temperature_field(std::optional<int16_t> imu_temperature_cdegC) {
+  if (!imu_temperature_cdegC) return 0;
+  return *imu_temperature_cdegC == 0 ? int16_t{1} : *imu_temperature_cdegC;
+}
+
+EncoderOptions encoder_options(const vn::Config& config) {
+  EncoderOptions o;
+  o.firmware = config.firmware;
+  o.target_system = static_cast<uint8_t>(config.mavlink.fc_system_id);
+  const MavlinkRates rates = resolved_rates(config);
+  o.flow_min_interval_ns = min_interval_ns(rates.flow_hz);
+  o.distance_min_interval_ns = min_interval_ns(rates.distance_hz);
+  o.vio_min_interval_ns = min_interval_ns(rates.vio_hz);
+  return o;
 }
 
 std::string_view to_string(Refusal r) {
@@ -89,7 +104,8 @@ std::string_view to_string(Refusal r) {
 
 OpticalFlowRad px4_optical_flow_rad(const EstimatorOutput& out, const FlowOutput& flow,
                                     const RangeReading* fresh_range, const EncoderOptions& o,
-                                    const TimeMap& time) {
+                                    const TimeMap& time,
+                                    std::optional<int16_t> imu_temperature_cdegC) {
   OpticalFlowRad m;
   m.time_usec = time.fc_us(out.t_ns);
   m.sensor_id = o.flow_sensor_id;
@@ -103,7 +119,9 @@ OpticalFlowRad px4_optical_flow_rad(const EstimatorOutput& out, const FlowOutput
   } else {
     m.integrated_xgyro_rad = m.integrated_ygyro_rad = m.integrated_zgyro_rad = kNaN;
   }
-  m.temperature_cdegC = 0;  // no sensor temperature on a camera
+  // PX4 ≥ 1.14 does not read it (older ones only logged it); the IMU's when known, else 0
+  // (unknown).
+  m.temperature_cdegC = flow_temperature_field(imu_temperature_cdegC);
   m.quality = quality_byte(out, flow.flow_quality);
   // PX4 turns a positive distance into its distance_sensor topic: only a real, fresh range.
   const bool use_range =
@@ -253,7 +271,11 @@ Encoded DialectEncoder::refuse(Refusal r) {
 }
 
 Encoded DialectEncoder::encode(const EstimatorOutput& out, const RangeReading* companion_range,
-                               int64_t now_ns, const TimeMap& time) {
+                               int64_t now_ns, const TimeMap& fc_time,
+                               std::optional<int16_t> imu_temperature_cdegC) {
+  // The clock the autopilot expects: our own for every released firmware (see stamp_clock()).
+  const StampClock clock = options_.stamp_clock.value_or(stamp_clock(options_.firmware));
+  const TimeMap time = clock == StampClock::kFc ? fc_time : TimeMap{};
   if (!out.is_consistent()) return refuse(Refusal::kInconsistent);
   if (out.output_mode == OutputMode::kNone) return refuse(Refusal::kNoOutput);
   if (out.t_ns > now_ns + options_.future_tolerance_ns) return refuse(Refusal::kFutureSample);
@@ -302,9 +324,9 @@ Encoded DialectEncoder::encode(const EstimatorOutput& out, const RangeReading* c
     if (held_flow_) {
       const EstimatorOutput merged = *held_flow_;
       held_flow_.reset();
-      return encode_flow(merged, companion_range, fresh, time);
+      return encode_flow(merged, companion_range, fresh, time, imu_temperature_cdegC);
     }
-    return encode_flow(out, companion_range, fresh, time);
+    return encode_flow(out, companion_range, fresh, time, imu_temperature_cdegC);
   }
   if (options_.firmware == Firmware::kInav) return refuse(Refusal::kUnsupported);
   if (age_ns > options_.vio_max_age_ns) return refuse(Refusal::kStaleSample);
@@ -315,16 +337,21 @@ Encoded DialectEncoder::encode(const EstimatorOutput& out, const RangeReading* c
 }
 
 Encoded DialectEncoder::encode_flow(const EstimatorOutput& out, const RangeReading* range,
-                                    bool range_fresh, const TimeMap& time) {
+                                    bool range_fresh, const TimeMap& time,
+                                    std::optional<int16_t> temperature_cdegC) {
   const FlowOutput& flow = *out.flow;
   const RangeReading* fresh = range_fresh ? range : nullptr;
-  // Each range reading goes out once, even if several flow samples share it.
+  // Each range reading goes out once, even if several flow samples share it, and no closer to
+  // the previous one than the distance stream's interval.
   const bool new_range =
-      fresh != nullptr && (!last_range_ns_ || fresh->t_sample_ns > *last_range_ns_);
+      fresh != nullptr && (!last_range_ns_ || (fresh->t_sample_ns > *last_range_ns_ &&
+                                               fresh->t_sample_ns - *last_range_ns_ >=
+                                                   options_.distance_min_interval_ns));
   Encoded e;
   switch (options_.firmware) {
     case Firmware::kPx4:
-      e.messages.emplace_back(px4_optical_flow_rad(out, flow, fresh, options_, time));
+      e.messages.emplace_back(
+          px4_optical_flow_rad(out, flow, fresh, options_, time, temperature_cdegC));
       break;
     case Firmware::kArduPilot:
       e.messages.emplace_back(ardupilot_optical_flow(out, flow, fresh, options_, time));

@@ -9,6 +9,7 @@
 #include <string_view>
 #include <vector>
 
+#include "core/config.hpp"
 #include "core/records.hpp"
 #include "core/result.hpp"
 #include "core/time.hpp"
@@ -16,12 +17,23 @@
 
 namespace vn::mavlink {
 
-/// Which autopilot firmware we talk to (config `firmware.type`).
-enum class Firmware { kArduPilot, kPx4, kInav };
-/// Config name ("ardupilot", "px4", "inav").
-std::string_view to_string(Firmware fw);
-/// Parses a config name; the error lists the accepted names.
-Result<Firmware> parse_firmware(std::string_view name);
+// The firmware enum is the config's (one type for config and dialects).
+using vn::Firmware;
+using vn::parse_firmware;
+using vn::to_string;
+
+/// Which clock the time fields of outgoing messages are in (docs/mavlink.md "Timestamps").
+enum class StampClock {
+  kCompanion,  ///< our monotonic clock: PX4 maps it with its own TIMESYNC (sync_stamp), ArduPilot
+               ///< with its jitter correction; neither wants our offset applied first
+  kFc,         ///< the FC's clock through our TIMESYNC offset (for a consumer that wants it)
+};
+/// The clock a firmware expects in time_usec / time_boot_ms: kCompanion for PX4, ArduPilot and
+/// iNav (MSP has no time fields).
+StampClock stamp_clock(Firmware fw);
+/// Minimum interval between two sends of a stream at `hz` (0.9/hz: 10 % margin for frame
+/// jitter); 0 (every sample) when unset.
+int64_t min_interval_ns(std::optional<double> hz);
 
 /// How VIO reaches ArduPilot.
 enum class ArduPilotVioMessages {
@@ -76,6 +88,8 @@ struct EncoderOptions {
       -1};  ///< PX4/iNav sum held windows (integrated flow is never dropped); -1: firmware default
             ///< (ArduPilot 45 ms ≈ ≤22 Hz: EKF3 drops closer samples; PX4/iNav every sample)
   int64_t vio_min_interval_ns{0};  ///< 0: every VIO output (ArduPilot needs ≥4 Hz, PX4 30–50 Hz)
+  int64_t distance_min_interval_ns{0};       ///< 0: every new companion range reading is sent once
+  std::optional<StampClock> stamp_clock{};   ///< nullopt: the firmware's, see stamp_clock()
   int64_t vio_max_age_ns{100 * kNsPerMs};    ///< VIO older than this is not sent
   int64_t range_max_age_ns{200 * kNsPerMs};  ///< companion range older than this is stale
   int64_t future_tolerance_ns{2 *
@@ -115,8 +129,9 @@ class DialectEncoder {
   explicit DialectEncoder(const EncoderOptions& options);
   /// Encodes one record. companion_range is the companion's own rangefinder (null when the FC owns
   /// it); now_ns is the current monotonic time.
+  /// imu_temperature_cdegC is the IMU's temperature when known (PX4's OPTICAL_FLOW_RAD field).
   Encoded encode(const EstimatorOutput& out, const RangeReading* companion_range, int64_t now_ns,
-                 const TimeMap& time);
+                 const TimeMap& time, std::optional<int16_t> imu_temperature_cdegC = std::nullopt);
   /// Counters.
   [[nodiscard]] const EncoderStats& stats() const { return stats_; }
   /// Makes the next VIO output carry SET_GPS_GLOBAL_ORIGIN again (e.g. the FC rebooted).
@@ -127,7 +142,7 @@ class DialectEncoder {
  private:
   Encoded refuse(Refusal r);
   Encoded encode_flow(const EstimatorOutput& out, const RangeReading* range, bool range_fresh,
-                      const TimeMap& time);
+                      const TimeMap& time, std::optional<int16_t> temperature_cdegC);
   Encoded encode_vio(const EstimatorOutput& out, const TimeMap& time);
 
   EncoderOptions options_;
@@ -139,10 +154,19 @@ class DialectEncoder {
   bool origin_sent_{false};
 };
 
+/// Encoder options from the service config: dialect, FC system id and the per-stream rates
+/// (mavlink.rates, firmware defaults where unset).
+EncoderOptions encoder_options(const vn::Config& config);
+
+/// OPTICAL_FLOW_RAD.temperature for a known IMU temperature: MAVLink's IMU convention (RAW_IMU /
+/// SCALED_IMU2), 0 = not provided, so a real 0.00 °C goes out as 1 (0.01 °C).
+int16_t flow_temperature_field(std::optional<int16_t> imu_temperature_cdegC);
+
 /// PX4 OPTICAL_FLOW_RAD for one flow record (exposed for tests).
 OpticalFlowRad px4_optical_flow_rad(const EstimatorOutput& out, const FlowOutput& flow,
                                     const RangeReading* fresh_range, const EncoderOptions& o,
-                                    const TimeMap& time);
+                                    const TimeMap& time,
+                                    std::optional<int16_t> imu_temperature_cdegC = std::nullopt);
 /// ArduPilot OPTICAL_FLOW for one flow record.
 OpticalFlow ardupilot_optical_flow(const EstimatorOutput& out, const FlowOutput& flow,
                                    const RangeReading* fresh_range, const EncoderOptions& o,

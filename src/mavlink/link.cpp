@@ -9,7 +9,6 @@
 #include <sys/eventfd.h>
 #include <sys/socket.h>
 #include <sys/un.h>
-#include <termios.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -17,6 +16,8 @@
 #include <cerrno>
 #include <cstring>
 #include <system_error>
+
+#include "hal/serial_port.hpp"
 
 namespace vn::mavlink {
 namespace {
@@ -49,6 +50,8 @@ void set_nonblocking(int fd) {
 }
 
 // --- serial -------------------------------------------------------------------------------------
+// The termios setup is hal::TermiosSerialPort's (raw 8N1, no flow control, non-blocking); the link
+// only polls its descriptor together with the wake-up eventfd.
 class SerialLink final : public Link {
  public:
   SerialLink(const LinkUrl& url, const LinkOptions& o, const Clock& c)
@@ -57,48 +60,26 @@ class SerialLink final : public Link {
 
  protected:
   Result<int> open_transport() override {
-    auto speed = termios_speed(baud_);
-    if (!speed) return tl::unexpected(speed.error());
-    fd_ = ::open(path_.c_str(), O_RDWR | O_NOCTTY | O_NONBLOCK | O_CLOEXEC);
-    if (fd_ < 0) return fail(ErrorCode::kIo, "serial {}: open: {}", path_, errno_text(errno));
-    termios tio{};
-    if (tcgetattr(fd_, &tio) != 0) {
-      const int err = errno;
-      close_transport();
-      return fail(ErrorCode::kIo, "serial {}: not a tty: {}", path_, errno_text(err));
-    }
-    cfmakeraw(&tio);
-    tio.c_cflag |= CLOCAL | CREAD;
-    tio.c_cflag &= ~static_cast<tcflag_t>(CRTSCTS | CSTOPB | PARENB);
-    tio.c_iflag &= ~static_cast<tcflag_t>(IXON | IXOFF | IXANY);
-    tio.c_cc[VMIN] = 0;
-    tio.c_cc[VTIME] = 0;
-    cfsetispeed(&tio, *speed);
-    cfsetospeed(&tio, *speed);
-    if (tcsetattr(fd_, TCSANOW, &tio) != 0) {
-      const int err = errno;
-      close_transport();
-      return fail(ErrorCode::kIo, "serial {}: tcsetattr: {}", path_, errno_text(err));
-    }
-    return fd_;
+    // Not exclusive: the link never held TIOCEXCL, and autodetect never probes the FC port.
+    auto port = hal::TermiosSerialPort::open(
+        path_, hal::SerialOptions{.baud = static_cast<int>(baud_), .exclusive = false});
+    if (!port) return tl::unexpected(port.error());
+    port_ = std::move(*port);
+    return port_->native_handle();
   }
-  void close_transport() override {
-    if (fd_ >= 0) ::close(fd_);
-    fd_ = -1;
-  }
+  void close_transport() override { port_.reset(); }
   Result<size_t> read_some(std::span<uint8_t> buf) override {
-    const ssize_t n = ::read(fd_, buf.data(), buf.size());
-    if (n > 0) return static_cast<size_t>(n);
-    if (n < 0 && (errno == EAGAIN || errno == EINTR)) return size_t{0};
-    // 0 with POLLIN set (or POLLHUP) means the device went away (USB unplug, pty closed).
-    return fail(ErrorCode::kIo, "serial {}: {}", path_, n == 0 ? "hang-up" : errno_text(errno));
+    // Timeout 0: the I/O thread already waited; EOF or hang-up comes back as an error.
+    return port_->read(buf, 0);
   }
-  Status write_frame(std::span<const uint8_t> frame) override { return write_all(fd_, frame); }
+  Status write_frame(std::span<const uint8_t> frame) override {
+    return port_->write(frame, static_cast<int>(options_.write_stall_ns / kNsPerMs));
+  }
 
  private:
   std::string path_;
   uint32_t baud_;
-  int fd_{-1};
+  std::unique_ptr<hal::TermiosSerialPort> port_;
 };
 
 // --- UDP (send to a fixed peer) and UDP-in (listen, answer the last sender) ----------------------
@@ -267,47 +248,6 @@ class StreamLink final : public Link {
 };
 
 }  // namespace
-
-Result<unsigned> termios_speed(uint32_t baud) {
-  switch (baud) {
-    case 9600:
-      return B9600;
-    case 19200:
-      return B19200;
-    case 38400:
-      return B38400;
-    case 57600:
-      return B57600;
-    case 115200:
-      return B115200;
-    case 230400:
-      return B230400;
-    case 460800:
-      return B460800;
-    case 500000:
-      return B500000;
-    case 576000:
-      return B576000;
-    case 921600:
-      return B921600;
-    case 1000000:
-      return B1000000;
-    case 1152000:
-      return B1152000;
-    case 1500000:
-      return B1500000;
-    case 2000000:
-      return B2000000;
-    case 2500000:
-      return B2500000;
-    case 3000000:
-      return B3000000;
-    case 4000000:
-      return B4000000;
-    default:
-      return fail(ErrorCode::kInvalidArgument, "serial: baud {} is not supported", baud);
-  }
-}
 
 Link::Link(std::string name, const LinkOptions& options, const Clock& clock)
     : options_(options), name_(std::move(name)), clock_(clock) {

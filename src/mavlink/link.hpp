@@ -1,7 +1,7 @@
 #pragma once
-// Byte transports to the flight controller. Each link owns an I/O thread: send() only queues (the
-// estimator thread never blocks), the thread writes, reads, and reopens a dropped link with
-// backoff.
+// Byte transports to the flight controller (serial through hal::TermiosSerialPort). Each link owns
+// an I/O thread: send() only queues (the estimator thread never blocks), the thread writes, reads,
+// and reopens a dropped link with backoff.
 
 #include <atomic>
 #include <condition_variable>
@@ -118,8 +118,5 @@ class Link {
 /// Creates the link a URL names (not started).
 Result<std::unique_ptr<Link>> make_link(const LinkUrl& url, const LinkOptions& options = {},
                                         const Clock& clock = MonotonicClock::instance());
-
-/// Maps a baud number to its termios speed constant; error for an unsupported rate.
-Result<unsigned> termios_speed(uint32_t baud);
 
 }  // namespace vn::mavlink

@@ -20,6 +20,18 @@ uint8_t component_state(std::optional<EstimatorState> state, int64_t bad_since_n
   return MAV_STATE_STANDBY;  // off, init, converging
 }
 
+RouterOptions router_options(const vn::Config& config) {
+  RouterOptions ro;
+  ro.system_id = static_cast<uint8_t>(config.mavlink.system_id);
+  ro.fc_system_id = static_cast<uint8_t>(config.mavlink.fc_system_id);
+  ro.flow_component_id = static_cast<uint8_t>(config.mavlink.flow_component_id);
+  ro.vio_component_id = static_cast<uint8_t>(config.mavlink.vio_component_id);
+  ro.flow_component = is_flow_mode(config.mode) || config.mode == Mode::kOff;
+  ro.vio_component = is_vio_mode(config.mode);
+  ro.encoder = encoder_options(config);
+  return ro;
+}
+
 Router::Router(const RouterOptions& options, Sink sink)
     : options_(options), sink_(std::move(sink)), encoder_(options.encoder), clock_(options.clock) {
   flow_.id = options_.flow_component_id;
@@ -53,7 +65,11 @@ Refusal Router::publish(const EstimatorOutput& out, const RangeReading* companio
     c->active = true;
     note_state(*c, out.state, now_ns);
   }
-  const Encoded e = encoder_.encode(out, companion_range, now_ns, clock_.time_map());
+  std::optional<int16_t> temperature;
+  if (imu_temperature_cdegC_ && now_ns - imu_temperature_t_ns_ <= options_.temperature_max_age_ns) {
+    temperature = imu_temperature_cdegC_;
+  }
+  const Encoded e = encoder_.encode(out, companion_range, now_ns, clock_.time_map(), temperature);
   for (const Message& m : e.messages) send_message(*c, m);
   for (const auto& raw : e.raw) {
     ++stats_.raw_out;
@@ -141,13 +157,28 @@ void Router::on_bytes(std::span<const uint8_t> bytes, int64_t now_ns) {
       auto msg = decode(f);
       if (!msg) return;  // valid frame of a type we do not decode
       if (const auto* ts = std::get_if<Timesync>(&*msg)) {
+        // A request for us (or broadcast) is answered with our monotonic clock: PX4 estimates
+        // its offset to us from these and converts our time_usec stamps with it (sync_stamp).
+        const bool for_us = ts->target_system == 0 || ts->target_system == options_.system_id;
         if (auto ans = ClockAlign::answer(*ts, now_ns)) {
-          Component& c = flow_.active ? flow_ : vio_;
-          send_message(c, *ans);
-          ++stats_.timesync_answers;
+          if (for_us) {
+            ans->target_system = f.sysid;
+            ans->target_component = f.compid;
+            Component& c = flow_.active ? flow_ : vio_;
+            send_message(c, *ans);
+            ++stats_.timesync_answers;
+          }
         } else {
           (void)clock_.on_reply(*ts, now_ns);
         }
+      }
+      if (const auto* raw = std::get_if<RawImu>(&*msg); raw && raw->temperature_cdegC != 0) {
+        imu_temperature_cdegC_ = raw->temperature_cdegC;
+        imu_temperature_t_ns_ = now_ns;
+      } else if (const auto* s2 = std::get_if<ScaledImu2>(&*msg);
+                 s2 && s2->temperature_cdegC != 0) {
+        imu_temperature_cdegC_ = s2->temperature_cdegC;
+        imu_temperature_t_ns_ = now_ns;
       }
       auto it = handlers_.find(f.msgid);
       if (it == handlers_.end()) return;
@@ -190,6 +221,11 @@ std::map<uint16_t, SenderStats> Router::sender_stats() const {
 void Router::resend_origin() {
   std::lock_guard<std::mutex> lock(mutex_);
   encoder_.resend_origin();
+}
+void Router::note_imu_temperature(int16_t temperature_cdegC, int64_t t_ns) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  imu_temperature_cdegC_ = temperature_cdegC;
+  imu_temperature_t_ns_ = t_ns;
 }
 
 }  // namespace vn::mavlink

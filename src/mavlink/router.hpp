@@ -33,8 +33,9 @@ struct RouterOptions {
   int64_t heartbeat_interval_ns{1 * kNsPerSec};  ///< 1 Hz per component
   int64_t timesync_interval_ns{1 * kNsPerSec};   ///< 1 Hz
   int64_t critical_after_ns{2 * kNsPerSec};  ///< degraded/failed (or silent) this long → CRITICAL
-  EncoderOptions encoder;                    ///< dialect encoder settings
-  ClockAlignOptions clock;                   ///< TIMESYNC filter settings
+  int64_t temperature_max_age_ns{2 * kNsPerSec};  ///< an IMU temperature older than this is unknown
+  EncoderOptions encoder;                         ///< dialect encoder settings
+  ClockAlignOptions clock;                        ///< TIMESYNC filter settings
 };
 
 /// Facts about one inbound message.
@@ -56,6 +57,9 @@ struct RouterStats {
   uint64_t inbound_delivered{0};  ///< messages passed to subscribers
   uint64_t inbound_foreign{0};    ///< frames ignored because they were not from the FC's system
 };
+
+/// Router options from the service config: ids, components for the mode, encoder_options().
+RouterOptions router_options(const vn::Config& config);
 
 /// Which MAV_STATE a component reports (pure, for tests): STANDBY, ACTIVE, CRITICAL or
 /// FLIGHT_TERMINATION.
@@ -102,6 +106,9 @@ class Router {
   [[nodiscard]] std::map<uint16_t, SenderStats> sender_stats() const;
   /// Sends SET_GPS_GLOBAL_ORIGIN again with the next VIO output (e.g. after the FC rebooted).
   void resend_origin();
+  /// A companion IMU's temperature [cdegC] read at t_ns (the FC's RAW_IMU / SCALED_IMU2
+  /// temperature is picked up by itself); goes into PX4's OPTICAL_FLOW_RAD.temperature.
+  void note_imu_temperature(int16_t temperature_cdegC, int64_t t_ns);
 
  private:
   struct Component {
@@ -127,6 +134,8 @@ class Router {
   Component flow_;
   Component vio_;
   int64_t next_timesync_ns_{0};
+  std::optional<int16_t> imu_temperature_cdegC_;
+  int64_t imu_temperature_t_ns_{0};
   RouterStats stats_;
   std::unordered_map<uint32_t, std::vector<std::function<void(const Message&, const RxMeta&)>>>
       handlers_;

@@ -3,6 +3,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 
 #include "core/config.hpp"
 #include "core/fs.hpp"
@@ -84,17 +85,20 @@ TEST(Config, EffectiveYamlRoundTrips) {
 
 TEST(Config, InavWithVioIsRejected) {
   for (const char* mode : {"vio", "vio_openvins", "vio_vins_fusion"}) {
-    const auto msg = error_of(fmt::format("mode: {}\nfirmware: {{type: inav}}\ncamera: {{orientation: forward}}\n", mode));
+    const auto msg = error_of(fmt::format(
+        "mode: {}\nfirmware: {{type: inav}}\ncamera: {{orientation: forward}}\n", mode));
     EXPECT_TRUE(mentions(msg, "mode: '")) << msg;
     EXPECT_TRUE(mentions(msg, "inav")) << msg;
-    EXPECT_TRUE(mentions(msg, "allowed with inav: off, optical_flow, optical_flow_degraded")) << msg;
+    EXPECT_TRUE(mentions(msg, "allowed with inav: off, optical_flow, optical_flow_degraded"))
+        << msg;
   }
   EXPECT_TRUE(parse_config("mode: optical_flow\nfirmware: {type: inav}\n"));
 }
 
 TEST(Config, OpticalFlowWithForwardCameraIsRejected) {
   auto msg = error_of("mode: optical_flow\ncamera: {orientation: forward}\n");
-  EXPECT_TRUE(mentions(msg, "camera.orientation: mode 'optical_flow' needs a downward camera")) << msg;
+  EXPECT_TRUE(mentions(msg, "camera.orientation: mode 'optical_flow' needs a downward camera"))
+      << msg;
   msg = error_of("mode: optical_flow_degraded\ncamera: {orientation: side}\n");
   EXPECT_TRUE(mentions(msg, "camera.orientation")) << msg;
   EXPECT_TRUE(parse_config("mode: optical_flow\ncamera: {orientation: downward}\n"));
@@ -102,8 +106,10 @@ TEST(Config, OpticalFlowWithForwardCameraIsRejected) {
 }
 
 TEST(Config, HybridNeedsTwoDistinctOppositeCameras) {
-  auto msg = error_of("mode: hybrid_of_plus_vio\ncamera: {device: /dev/video0, orientation: forward}\n");
-  EXPECT_TRUE(mentions(msg, "secondary_camera: mode 'hybrid_of_plus_vio' needs a second camera")) << msg;
+  auto msg =
+      error_of("mode: hybrid_of_plus_vio\ncamera: {device: /dev/video0, orientation: forward}\n");
+  EXPECT_TRUE(mentions(msg, "secondary_camera: mode 'hybrid_of_plus_vio' needs a second camera"))
+      << msg;
 
   msg = error_of(
       "mode: hybrid_of_plus_vio\ncamera: {device: /dev/video0, orientation: forward}\n"
@@ -113,7 +119,9 @@ TEST(Config, HybridNeedsTwoDistinctOppositeCameras) {
   msg = error_of(
       "mode: hybrid_of_plus_vio\ncamera: {device: /dev/video0, orientation: forward}\n"
       "secondary_camera: {device: /dev/video2, orientation: forward}\n");
-  EXPECT_TRUE(mentions(msg, "secondary_camera.orientation: hybrid needs one forward and one downward")) << msg;
+  EXPECT_TRUE(
+      mentions(msg, "secondary_camera.orientation: hybrid needs one forward and one downward"))
+      << msg;
 
   msg = error_of(
       "mode: hybrid_of_plus_vio\ncamera: {device: /dev/video0, orientation: auto}\n"
@@ -144,15 +152,17 @@ TEST(Config, BadDevicePathsAreRejected) {
       {"mavlink: {url: \"udp://127.0.0.1\"}\n", "mavlink.url"},
       {"mavlink: {url: \"http://127.0.0.1:80\"}\n", "mavlink.url"},
       {"mavlink: {url: \"unix:relative.sock\"}\n", "mavlink.url"},
+      {"mavlink: {url: \"serial:/tmp/ttyFAKE:115200\"}\n", "mavlink.url"},  // not under /dev
       {"data_dir: relative/dir\n", "data_dir"},
   };
   for (const auto& c : cases) {
     const auto msg = error_of(c.yaml);
     EXPECT_TRUE(mentions(msg, std::string(c.field) + ":")) << c.yaml << " -> " << msg;
   }
-  for (const char* good : {"mavlink: {url: \"tcp://127.0.0.1:5760\"}\n", "mavlink: {url: \"udpin://0.0.0.0:14550\"}\n",
-                           "mavlink: {url: \"unix:/run/ados/mavlink.sock\"}\n",
-                           "rangefinder: {device: /dev/ttyUSB0, driver: tfluna}\n"}) {
+  for (const char* good :
+       {"mavlink: {url: \"tcp://127.0.0.1:5760\"}\n", "mavlink: {url: \"udpin://0.0.0.0:14550\"}\n",
+        "mavlink: {url: \"unix:/run/ados/mavlink.sock\"}\n",
+        "rangefinder: {device: /dev/ttyUSB0, driver: tfluna}\n"}) {
     auto r = parse_config(good);
     EXPECT_TRUE(r) << good << " -> " << (r ? "" : r.error().message);
   }
@@ -168,13 +178,15 @@ TEST(Config, OutOfRangeNumbersAreRejectedNotClamped) {
       {"camera: {fps: 0}\n", "camera.fps: must be in [1, 240], got 0"},
       {"camera: {width: 32}\n", "camera.width: must be in [64, 4096], got 32"},
       {"camera: {height: 10000}\n", "camera.height: must be in [48, 4096], got 10000"},
-      {"camera: {mount_rotation: {yaw_deg: 270}}\n", "camera.mount_rotation.yaw_deg: must be in [-180, 180], got 270"},
+      {"camera: {mount_rotation: {yaw_deg: 270}}\n",
+       "camera.mount_rotation.yaw_deg: must be in [-180, 180], got 270"},
       {"flow_quality_min: 256\n", "flow_quality_min: must be in [0, 255], got 256"},
       {"flow_quality_min: -1\n", "flow_quality_min: must be in [0, 255], got -1"},
       {"output_rate_hz: 0.5\n", "output_rate_hz: must be in [1, 200], got 0.5"},
       {"output_rate_hz: .nan\n", "output_rate_hz: must be in [1, 200], got nan"},
       {"mavlink: {system_id: 0}\n", "mavlink.system_id: must be in [1, 255], got 0"},
-      {"mavlink: {flow_component_id: 300}\n", "mavlink.flow_component_id: must be in [1, 255], got 300"},
+      {"mavlink: {flow_component_id: 300}\n",
+       "mavlink.flow_component_id: must be in [1, 255], got 300"},
       {"http: {port: 70000}\n", "http.port: must be in [1, 65535], got 70000"},
       {"rangefinder: {baud: 1234}\n", "rangefinder.baud: must be a standard rate"},
   };
@@ -196,13 +208,17 @@ TEST(Config, CrossFieldRules) {
 
 TEST(Config, EnumErrorsListAllowedValues) {
   auto msg = error_of("mode: flow\n");
-  EXPECT_TRUE(mentions(msg, "mode: must be one of off, optical_flow, optical_flow_degraded, vio_openvins, "
-                            "vio_vins_fusion, vio, hybrid_of_plus_vio, got 'flow'"))
+  EXPECT_TRUE(
+      mentions(msg,
+               "mode: must be one of off, optical_flow, optical_flow_degraded, vio_openvins, "
+               "vio_vins_fusion, vio, hybrid_of_plus_vio, got 'flow'"))
       << msg;
   msg = error_of("firmware: {type: betaflight}\n");
-  EXPECT_TRUE(mentions(msg, "firmware.type: must be one of ardupilot, px4, inav, got 'betaflight'")) << msg;
+  EXPECT_TRUE(mentions(msg, "firmware.type: must be one of ardupilot, px4, inav, got 'betaflight'"))
+      << msg;
   msg = error_of("camera: {orientation: up}\n");
-  EXPECT_TRUE(mentions(msg, "camera.orientation: must be one of auto, downward, forward, side")) << msg;
+  EXPECT_TRUE(mentions(msg, "camera.orientation: must be one of auto, downward, forward, side"))
+      << msg;
 }
 
 TEST(Config, UnknownFieldsAndWrongTypesAreNamed) {
@@ -300,6 +316,100 @@ TEST_F(ConfigFileTest, AtomicWriteReplacesWholeFileAndLeavesNoTemp) {
   ASSERT_FALSE(bad);
   EXPECT_EQ(bad.error().code, ErrorCode::kIo);
   EXPECT_FALSE(std::filesystem::exists(dir_ / "nope"));
+}
+
+TEST(ConfigRates, UnsetRatesAreTheFirmwaresDefaults) {
+  Config c;  // ArduPilot
+  EXPECT_FALSE(c.mavlink.rates.flow_hz);
+  auto r = resolved_rates(c);
+  ASSERT_TRUE(r.flow_hz);
+  EXPECT_DOUBLE_EQ(*r.flow_hz, 20.0);  // EKF3 drops samples closer than 50 ms
+  EXPECT_FALSE(r.distance_hz);         // every new reading
+  EXPECT_FALSE(r.vio_hz);              // every estimator output
+  c.firmware = Firmware::kPx4;
+  r = resolved_rates(c);
+  EXPECT_FALSE(r.flow_hz);  // PX4: every window, up to the camera rate
+  c.mavlink.rates.vio_hz = 40.0;
+  r = resolved_rates(c);
+  ASSERT_TRUE(r.vio_hz);
+  EXPECT_DOUBLE_EQ(*r.vio_hz, 40.0);
+}
+
+TEST(ConfigRates, ParseAutoAndNumbers) {
+  auto r = parse_config("mavlink: {rates: {flow_hz: 10, distance_hz: auto, vio_hz: 25.5}}\n");
+  ASSERT_TRUE(r) << r.error().message;
+  ASSERT_TRUE(r->mavlink.rates.flow_hz);
+  EXPECT_DOUBLE_EQ(*r->mavlink.rates.flow_hz, 10.0);
+  EXPECT_FALSE(r->mavlink.rates.distance_hz);
+  ASSERT_TRUE(r->mavlink.rates.vio_hz);
+  EXPECT_DOUBLE_EQ(*r->mavlink.rates.vio_hz, 25.5);
+  auto msg = error_of("mavlink: {rates: {flow_hz: fast}}\n");
+  EXPECT_TRUE(mentions(msg, "mavlink.rates.flow_hz: must be a number, got 'fast' or 'auto'"))
+      << msg;
+  msg = error_of("mavlink: {rates: {flow: 10}}\n");
+  EXPECT_TRUE(mentions(
+      msg, "mavlink.rates.flow: unknown field; allowed here: flow_hz, distance_hz, vio_hz"))
+      << msg;
+}
+
+TEST(ConfigRates, OutOfRangeIsRejectedPerFirmwareNeverClamped) {
+  auto msg = error_of("mavlink: {rates: {flow_hz: 30}}\n");  // ArduPilot
+  EXPECT_TRUE(mentions(msg,
+                       "mavlink.rates.flow_hz: must be in [4, 20] for firmware.type ardupilot "
+                       "(EKF3 drops flow samples closer than 50 ms), got 30"))
+      << msg;
+  EXPECT_TRUE(parse_config("firmware: {type: px4}\nmavlink: {rates: {flow_hz: 30}}\n"));
+  msg = error_of("firmware: {type: px4}\nmavlink: {rates: {vio_hz: 5}}\n");
+  EXPECT_TRUE(mentions(msg, "mavlink.rates.vio_hz: must be in [10, 200] for firmware.type px4"))
+      << msg;
+  msg = error_of("mavlink: {rates: {vio_hz: 2}}\n");
+  EXPECT_TRUE(
+      mentions(msg, "mavlink.rates.vio_hz: must be in [4, 200] for firmware.type ardupilot"))
+      << msg;
+  msg = error_of("mavlink: {rates: {distance_hz: 1}}\n");
+  EXPECT_TRUE(mentions(msg, "mavlink.rates.distance_hz: must be in [4, 100]")) << msg;
+  msg = error_of("firmware: {type: inav}\nmavlink: {rates: {flow_hz: 5}}\n");
+  EXPECT_TRUE(mentions(msg, "mavlink.rates.flow_hz: must be in [10, 200] for firmware.type inav"))
+      << msg;
+  // Streams a firmware does not have: set means a misunderstanding, so say so.
+  msg = error_of("firmware: {type: px4}\nmavlink: {rates: {distance_hz: 10}}\n");
+  EXPECT_TRUE(mentions(msg,
+                       "mavlink.rates.distance_hz: firmware.type px4 has no such stream (PX4 takes "
+                       "the distance inside OPTICAL_FLOW_RAD)"))
+      << msg;
+  msg = error_of("firmware: {type: inav}\nmavlink: {rates: {vio_hz: 10}}\n");
+  EXPECT_TRUE(mentions(msg, "mavlink.rates.vio_hz: firmware.type inav has no such stream")) << msg;
+  Config nan_rate;
+  nan_rate.mavlink.rates.flow_hz = std::numeric_limits<double>::quiet_NaN();
+  ASSERT_EQ(validate(nan_rate).size(), 1u);
+  EXPECT_EQ(validate(nan_rate)[0].field, "mavlink.rates.flow_hz");
+}
+
+TEST(ConfigRates, RoundTripKeepsAutoAndNumbers) {
+  Config c;
+  c.firmware = Firmware::kPx4;
+  c.mavlink.rates.vio_hz = 45.0;
+  const std::string text = to_yaml(c);
+  EXPECT_TRUE(mentions(text, "flow_hz: auto")) << text;
+  EXPECT_TRUE(mentions(text, "vio_hz: 45")) << text;
+  auto back = parse_config(text);
+  ASSERT_TRUE(back) << back.error().message << "\n" << text;
+  EXPECT_FALSE(back->mavlink.rates.flow_hz);
+  EXPECT_FALSE(back->mavlink.rates.distance_hz);
+  ASSERT_TRUE(back->mavlink.rates.vio_hz);
+  EXPECT_DOUBLE_EQ(*back->mavlink.rates.vio_hz, 45.0);
+  EXPECT_EQ(to_yaml(*back), text);
+}
+
+TEST(ConfigFirmware, ParseFirmwareListsTheNames) {
+  EXPECT_EQ(*parse_firmware("ardupilot"), Firmware::kArduPilot);
+  EXPECT_EQ(*parse_firmware("px4"), Firmware::kPx4);
+  EXPECT_EQ(*parse_firmware("inav"), Firmware::kInav);
+  auto bad = parse_firmware("betaflight");
+  ASSERT_FALSE(bad);
+  EXPECT_EQ(bad.error().message,
+            "firmware.type: must be one of ardupilot, px4, inav, got 'betaflight'");
+  EXPECT_EQ(to_string(Firmware::kArduPilot), "ardupilot");
 }
 
 }  // namespace

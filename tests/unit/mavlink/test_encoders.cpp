@@ -95,7 +95,8 @@ TEST(Px4Encoder, OpticalFlowRadCarriesIntegratedFlowOverTheExactWindow) {
   ASSERT_EQ(e.refusal, Refusal::kNone);
   ASSERT_EQ(e.messages.size(), 1u);  // PX4 consumes only OPTICAL_FLOW_RAD
   const auto& m = nth<OpticalFlowRad>(e, 0);
-  EXPECT_EQ(m.time_usec, static_cast<uint64_t>((kT + 5 * kNsPerSec) / 1000));  // FC time
+  // Our clock, not FC time: PX4 applies its own TIMESYNC offset to time_usec (sync_stamp).
+  EXPECT_EQ(m.time_usec, static_cast<uint64_t>(kT / 1000));
   EXPECT_EQ(m.sensor_id, 3);
   EXPECT_EQ(m.integration_time_us, 33'333u);
   EXPECT_FLOAT_EQ(m.integrated_x_rad, 0.02f);
@@ -119,7 +120,8 @@ TEST(Px4Encoder, GyroNanAndUnknownDistanceWhenAsked) {
   EXPECT_TRUE(std::isnan(m.integrated_ygyro_rad));
   EXPECT_TRUE(std::isnan(m.integrated_zgyro_rad));
   EXPECT_LT(m.distance_m, 0.0f);
-  EXPECT_EQ(m.time_usec, static_cast<uint64_t>(kT / 1000));  // no TIMESYNC yet: local time
+  EXPECT_EQ(m.time_usec, static_cast<uint64_t>(kT / 1000));  // our clock
+  EXPECT_EQ(m.temperature_cdegC, 0);                         // no IMU temperature: 0 = not provided
 }
 
 TEST(Px4Encoder, SignsFollowPx4CheckTable) {
@@ -179,7 +181,9 @@ TEST(ArduPilotEncoder, OpticalFlowRatesPlusDistanceSensorDown) {
   EXPECT_EQ(of.quality, 180);
   EXPECT_EQ(of.sensor_id, 1);
   EXPECT_FLOAT_EQ(of.ground_distance_m, 2.5f);
-  EXPECT_EQ(of.time_usec, static_cast<uint64_t>((kT - 2 * kNsPerSec) / 1000));
+  // Our clock: ArduPilot's jitter correction learns the offset; a pre-applied one would only add
+  // steps whenever our TIMESYNC estimate moves.
+  EXPECT_EQ(of.time_usec, static_cast<uint64_t>(kT / 1000));
   const auto& ds = nth<DistanceSensor>(e, 1);
   EXPECT_EQ(ds.orientation, 25);  // MAV_SENSOR_ROTATION_PITCH_270, down
   EXPECT_EQ(ds.current_distance_cm, 250);
@@ -187,8 +191,7 @@ TEST(ArduPilotEncoder, OpticalFlowRatesPlusDistanceSensorDown) {
   EXPECT_EQ(ds.max_distance_cm, 800);
   EXPECT_EQ(ds.signal_quality_pct, 90);
   EXPECT_EQ(ds.covariance_cm_2, 255);
-  EXPECT_EQ(ds.time_boot_ms,
-            static_cast<uint32_t>((kT - 20 * kNsPerMs - 2 * kNsPerSec) / kNsPerMs));
+  EXPECT_EQ(ds.time_boot_ms, static_cast<uint32_t>((kT - 20 * kNsPerMs) / kNsPerMs));
 
   // ~20 Hz: a sample 33 ms later is rate-limited, 50 ms later passes; the same range is not resent.
   auto next = flow_record(0.01, 0.01, 0, 0);
@@ -417,6 +420,120 @@ TEST(InavEncoder, MspV2FlowAndRangefinderFramesAndNoVio) {
 
   auto vio = vio_record({}, Quat::Identity(), {});
   EXPECT_EQ(enc.encode(vio, nullptr, kT, {}).refusal, Refusal::kUnsupported);
+}
+
+// The same record and the same known FC offset (+5 s): what each firmware gets in its time fields.
+TEST(Timestamps, EachFirmwareGetsTheClockItConverts) {
+  EXPECT_EQ(stamp_clock(Firmware::kPx4), StampClock::kCompanion);
+  EXPECT_EQ(stamp_clock(Firmware::kArduPilot), StampClock::kCompanion);
+  EXPECT_EQ(stamp_clock(Firmware::kInav), StampClock::kCompanion);
+  const TimeMap fc{.offset_ns = 5 * kNsPerSec, .valid = true};
+  const auto range = range_at(kT - 20 * kNsPerMs);
+  const uint64_t local_us = static_cast<uint64_t>(kT / kNsPerUs);
+
+  DialectEncoder px4({.firmware = Firmware::kPx4});
+  auto p = px4.encode(flow_record(0.02, 0.01, 0, 0), &range, kT, fc);
+  ASSERT_EQ(p.refusal, Refusal::kNone);
+  // PX4: timestamp_sample = sync_stamp(time_usec) = time_usec + (PX4 − companion): the companion's
+  // clock in, PX4's out. FC time in would come out 5 s late (the offset twice).
+  EXPECT_EQ(nth<OpticalFlowRad>(p, 0).time_usec, local_us);
+
+  DialectEncoder ap({.firmware = Firmware::kArduPilot});
+  auto a = ap.encode(flow_record(0.02, 0.01, 0, 0), &range, kT, fc);
+  ASSERT_EQ(a.refusal, Refusal::kNone);
+  EXPECT_EQ(nth<OpticalFlow>(a, 0).time_usec, local_us);
+  EXPECT_EQ(nth<DistanceSensor>(a, 1).time_boot_ms,
+            static_cast<uint32_t>((kT - 20 * kNsPerMs) / kNsPerMs));
+
+  // A consumer that wants FC time can still ask for it.
+  DialectEncoder fc_stamped({.firmware = Firmware::kArduPilot, .stamp_clock = StampClock::kFc});
+  auto f = fc_stamped.encode(flow_record(0.02, 0.01, 0, 0), &range, kT, fc);
+  ASSERT_EQ(f.refusal, Refusal::kNone);
+  EXPECT_EQ(nth<OpticalFlow>(f, 0).time_usec, static_cast<uint64_t>((kT + 5 * kNsPerSec) / 1000));
+}
+
+TEST(Timestamps, VioCarriesOurClockForPx4AndArduPilot) {
+  EstimatorOutput out;
+  out.t_ns = kT;
+  out.output_mode = OutputMode::kVio;
+  out.state = EstimatorState::kConverged;
+  out.vio = VioOutput{};
+  const TimeMap fc{.offset_ns = -3 * kNsPerSec, .valid = true};
+  for (Firmware fw : {Firmware::kPx4, Firmware::kArduPilot}) {
+    DialectEncoder enc({.firmware = fw});
+    auto e = enc.encode(out, nullptr, kT, fc);
+    ASSERT_EQ(e.refusal, Refusal::kNone) << to_string(fw);
+    EXPECT_EQ(nth<Odometry>(e, 0).time_usec, static_cast<uint64_t>(kT / 1000)) << to_string(fw);
+  }
+  DialectEncoder vpe({.firmware = Firmware::kArduPilot,
+                      .ardupilot_vio = ArduPilotVioMessages::kVisionPositionAndSpeed});
+  auto e = vpe.encode(out, nullptr, kT, fc);
+  ASSERT_EQ(e.refusal, Refusal::kNone);
+  EXPECT_EQ(nth<VisionPositionEstimate>(e, 0).usec, static_cast<uint64_t>(kT / 1000));
+  EXPECT_EQ(nth<VisionSpeedEstimate>(e, 1).usec, static_cast<uint64_t>(kT / 1000));
+}
+
+TEST(Px4Encoder, TemperatureIsTheImusOrZeroForUnknown) {
+  EXPECT_EQ(flow_temperature_field(std::nullopt), 0);
+  EXPECT_EQ(flow_temperature_field(int16_t{4150}), 4150);  // 41.50 °C
+  EXPECT_EQ(flow_temperature_field(int16_t{-250}), -250);
+  EXPECT_EQ(flow_temperature_field(int16_t{0}), 1);  // a real 0.00 °C is sent as 0.01 °C
+  DialectEncoder enc({.firmware = Firmware::kPx4});
+  auto e = enc.encode(flow_record(0.02, 0.01, 0, 0), nullptr, kT, {}, int16_t{3712});
+  ASSERT_EQ(e.refusal, Refusal::kNone);
+  EXPECT_EQ(nth<OpticalFlowRad>(e, 0).temperature_cdegC, 3712);
+}
+
+TEST(Rates, MinIntervalHasTenPercentMargin) {
+  EXPECT_EQ(min_interval_ns(std::nullopt), 0);
+  EXPECT_EQ(min_interval_ns(20.0), 45 * kNsPerMs);
+  EXPECT_EQ(min_interval_ns(10.0), 90 * kNsPerMs);
+  EXPECT_EQ(min_interval_ns(0.0), 0);
+}
+
+TEST(Rates, EncoderOptionsFollowTheConfig) {
+  Config c;  // ArduPilot, rates unset
+  auto o = encoder_options(c);
+  EXPECT_EQ(o.firmware, Firmware::kArduPilot);
+  EXPECT_EQ(o.flow_min_interval_ns, 45 * kNsPerMs);  // 20 Hz default
+  EXPECT_EQ(o.distance_min_interval_ns, 0);
+  EXPECT_EQ(o.vio_min_interval_ns, 0);
+  c.firmware = Firmware::kPx4;
+  c.mavlink.fc_system_id = 7;
+  c.mavlink.rates.vio_hz = 30.0;
+  o = encoder_options(c);
+  EXPECT_EQ(o.firmware, Firmware::kPx4);
+  EXPECT_EQ(o.target_system, 7);
+  EXPECT_EQ(o.flow_min_interval_ns, 0);  // PX4: every window, up to the camera rate
+  EXPECT_EQ(o.vio_min_interval_ns, 30 * kNsPerMs);
+  c.firmware = Firmware::kArduPilot;
+  c.mavlink.rates = {.flow_hz = 10.0, .distance_hz = 5.0, .vio_hz = std::nullopt};
+  o = encoder_options(c);
+  EXPECT_EQ(o.flow_min_interval_ns, 90 * kNsPerMs);
+  EXPECT_EQ(o.distance_min_interval_ns, 180 * kNsPerMs);
+}
+
+TEST(Rates, ConfiguredRatesLimitTheEncodedStreams) {
+  Config c;
+  c.mavlink.rates = {.flow_hz = 10.0, .distance_hz = 5.0, .vio_hz = std::nullopt};
+  DialectEncoder enc(encoder_options(c));
+  // 30 fps flow with a fresh range reading per frame for 1 s.
+  int flow = 0, distance = 0;
+  for (int i = 0; i < 30; ++i) {
+    const int64_t t = kT + i * 33'333'333LL;
+    auto rec = flow_record(0.01, 0.0, 0, 0);
+    rec.t_ns = t;
+    const auto range = range_at(t - 5 * kNsPerMs);
+    auto e = enc.encode(rec, &range, t, {});
+    for (const auto& m : e.messages) {
+      flow += std::holds_alternative<OpticalFlow>(m) ? 1 : 0;
+      distance += std::holds_alternative<DistanceSensor>(m) ? 1 : 0;
+    }
+  }
+  // 10 Hz flow from 30 fps: every third frame (100 ms ≥ 90 ms); 5 Hz range: every sixth.
+  EXPECT_EQ(flow, 10);
+  EXPECT_EQ(distance, 5);
+  EXPECT_EQ(enc.stats().refused_for(Refusal::kRateLimited), 20u);
 }
 
 }  // namespace

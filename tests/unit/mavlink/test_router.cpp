@@ -214,7 +214,7 @@ TEST(Router, VioGoesOutOnItsOwnComponentAndFlowOnTheFlowComponent) {
   EXPECT_EQ(hb_comps, (std::set<uint8_t>{158, 197}));
 }
 
-TEST(Router, TimesyncMapsOutgoingStampsToFcTimeAndInboundToLocal) {
+TEST(Router, TimesyncMapsInboundToLocalAndOutgoingStaysOnOurClock) {
   Capture cap;
   Router router({}, cap.sink());
   const int64_t fc_offset = 42 * kNsPerSec;
@@ -252,7 +252,8 @@ TEST(Router, TimesyncMapsOutgoingStampsToFcTimeAndInboundToLocal) {
   router.publish(flow_at(t, EstimatorState::kConverged), nullptr, t);
   const auto of = cap.all<OpticalFlow>();
   ASSERT_EQ(of.size(), 1u);
-  EXPECT_EQ(of[0].second.time_usec, static_cast<uint64_t>((t + fc_offset) / kNsPerUs));
+  // ArduPilot maps time_usec with its own jitter correction: our clock, no offset applied.
+  EXPECT_EQ(of[0].second.time_usec, static_cast<uint64_t>(t / kNsPerUs));
 
   raw.time_usec = static_cast<uint64_t>((19 * kNsPerSec + fc_offset) / kNsPerUs);
   fc_send(raw, t);
@@ -313,6 +314,122 @@ TEST(Router, InavSendsMspFramesAndNoMavlink) {
   EXPECT_EQ(cap.raw[0][0], '$');
   EXPECT_EQ(cap.raw[0][1], 'X');
   EXPECT_TRUE(cap.got.empty());
+}
+
+// PX4's side of TIMESYNC, as in PX4 src/lib/timesync/Timesync.cpp: from a reply to its own
+// request, offset = (ts1 + now)/2 − tc1 (PX4 − remote, µs); sync_stamp(t) = t + offset.
+struct Px4TimesyncModel {
+  int64_t px4_minus_local_ns;  // PX4's hrt clock = our monotonic clock + this
+  double offset_us{0};
+  uint64_t sync_stamp(uint64_t remote_us) const {
+    return static_cast<uint64_t>(static_cast<double>(remote_us) + offset_us);
+  }
+};
+
+TEST(Router, Px4ConvertsOurStampsWithTheOffsetItMeasuresFromOurAnswers) {
+  Capture cap;
+  RouterOptions o;
+  o.encoder.firmware = Firmware::kPx4;
+  Router router(o, cap.sink());
+  Px4TimesyncModel px4{.px4_minus_local_ns = 37 * kNsPerSec};
+  uint8_t seq = 0;
+  // PX4 asks (tc1 = 0, ts1 = its clock); we answer 1 ms later; the answer is back 1 ms after that.
+  const int64_t t_local = 5 * kNsPerSec;
+  Timesync req;
+  req.tc1_ns = 0;
+  req.ts1_ns = t_local + px4.px4_minus_local_ns;
+  router.on_bytes(encode(req, FrameHeader{seq++, 1, 1}), t_local + 1 * kMs);
+  const auto answers = cap.all<Timesync>();
+  ASSERT_EQ(answers.size(), 1u);
+  const Timesync& ans = answers[0].second;
+  EXPECT_EQ(ans.tc1_ns, t_local + 1 * kMs);  // our monotonic clock
+  EXPECT_EQ(ans.ts1_ns, req.ts1_ns);
+  EXPECT_EQ(ans.target_system, 1);  // addressed to the asker
+  EXPECT_EQ(ans.target_component, 1);
+  const double px4_now_us = static_cast<double>(t_local + 2 * kMs + px4.px4_minus_local_ns) / 1e3;
+  px4.offset_us = (static_cast<double>(ans.ts1_ns) / 1e3 + px4_now_us) / 2.0 -
+                  static_cast<double>(ans.tc1_ns) / 1e3;
+
+  // Our own TIMESYNC (with the FC at the same +37 s) converges too; it must not leak into the
+  // stamp.
+  for (int i = 0; i < 6; ++i) {
+    const int64_t t = (10 + i) * kNsPerSec;
+    router.tick(t);
+    Timesync reply;
+    reply.tc1_ns = t + 1 * kMs + px4.px4_minus_local_ns;
+    reply.ts1_ns = cap.all<Timesync>().back().second.ts1_ns;
+    router.on_bytes(encode(reply, FrameHeader{seq++, 1, 1}), t + 2 * kMs);
+  }
+  ASSERT_TRUE(router.time_map().valid);
+
+  const int64_t t = 20 * kNsPerSec;
+  router.publish(flow_at(t, EstimatorState::kConverged), nullptr, t);
+  const auto of = cap.all<OpticalFlowRad>();
+  ASSERT_EQ(of.size(), 1u);
+  // PX4's timestamp_sample = the measurement's time on PX4's clock (within a µs of rounding).
+  const double expected_px4_us = static_cast<double>(t + px4.px4_minus_local_ns) / 1e3;
+  EXPECT_NEAR(static_cast<double>(px4.sync_stamp(of[0].second.time_usec)), expected_px4_us, 1.0);
+  // Had we sent FC time, PX4 would have put the sample 37 s into the future.
+  const uint64_t fc_stamped = router.time_map().fc_us(t);
+  EXPECT_GT(static_cast<double>(px4.sync_stamp(fc_stamped)) - expected_px4_us, 36e6);
+}
+
+TEST(Router, TimesyncRequestsForAnotherSystemAreNotAnswered) {
+  Capture cap;
+  Router router({}, cap.sink());  // our system id 1
+  Timesync req;
+  req.tc1_ns = 0;
+  req.ts1_ns = 123;
+  req.target_system = 42;
+  router.on_bytes(encode(req, FrameHeader{0, 1, 1}), 1 * kNsPerSec);
+  EXPECT_TRUE(cap.all<Timesync>().empty());
+  req.target_system = 0;  // broadcast
+  router.on_bytes(encode(req, FrameHeader{1, 1, 1}), 2 * kNsPerSec);
+  EXPECT_EQ(cap.all<Timesync>().size(), 1u);
+  EXPECT_EQ(router.stats().timesync_answers, 1u);
+}
+
+TEST(Router, FcImuTemperatureGoesIntoOpticalFlowRadUntilStale) {
+  Capture cap;
+  RouterOptions o;
+  o.encoder.firmware = Firmware::kPx4;
+  Router router(o, cap.sink());
+  ScaledImu2 imu;
+  imu.temperature_cdegC = 4321;
+  router.on_bytes(encode(imu, FrameHeader{0, 1, 1}), 1 * kNsPerSec);
+  int64_t t = 1 * kNsPerSec + 500 * kMs;
+  router.publish(flow_at(t, EstimatorState::kConverged), nullptr, t);
+  t = 3 * kNsPerSec + 600 * kMs;  // 2.6 s after the last IMU temperature
+  router.publish(flow_at(t, EstimatorState::kConverged), nullptr, t);
+  router.note_imu_temperature(0, t);  // a companion IMU at exactly 0.00 °C
+  t += 100 * kMs;
+  router.publish(flow_at(t, EstimatorState::kConverged), nullptr, t);
+  const auto of = cap.all<OpticalFlowRad>();
+  ASSERT_EQ(of.size(), 3u);
+  EXPECT_EQ(of[0].second.temperature_cdegC, 4321);
+  EXPECT_EQ(of[1].second.temperature_cdegC, 0);  // stale: unknown
+  EXPECT_EQ(of[2].second.temperature_cdegC, 1);  // 0 would read as "not provided"
+}
+
+TEST(Router, OptionsFromConfig) {
+  Config c;
+  c.mode = Mode::kVio;
+  c.firmware = Firmware::kPx4;
+  c.mavlink.system_id = 2;
+  c.mavlink.fc_system_id = 3;
+  c.mavlink.flow_component_id = 158;
+  c.mavlink.vio_component_id = 197;
+  c.mavlink.rates.vio_hz = 50.0;
+  const RouterOptions ro = router_options(c);
+  EXPECT_EQ(ro.system_id, 2);
+  EXPECT_EQ(ro.fc_system_id, 3);
+  EXPECT_EQ(ro.flow_component_id, 158);
+  EXPECT_EQ(ro.vio_component_id, 197);
+  EXPECT_FALSE(ro.flow_component);
+  EXPECT_TRUE(ro.vio_component);
+  EXPECT_EQ(ro.encoder.firmware, Firmware::kPx4);
+  EXPECT_EQ(ro.encoder.target_system, 3);
+  EXPECT_EQ(ro.encoder.vio_min_interval_ns, 18 * kMs);
 }
 
 }  // namespace

@@ -140,9 +140,9 @@ TEST(SimFcEndToEnd, TelemetryInTimesyncAlignedFlowOutOverUdp) {
     EXPECT_NEAR(static_cast<double>(of.flow_rate_x_rad_s), 0.25 + 0.01 * static_cast<double>(k),
                 1e-6);
     EXPECT_FLOAT_EQ(of.flow_rate_y_rad_s, -0.5f);
-    // Stamped with the FC time of the measurement (offset error ≤ half the 20 ms RTT limit).
-    EXPECT_NEAR(static_cast<double>(of.time_usec),
-                static_cast<double>(rig.fc->fc_time_ns(sent_t[k]) / 1000), 10e3);
+    // Stamped with our clock at the measurement, exactly: ArduPilot maps it itself (jitter
+    // correction), so no TIMESYNC offset is applied even though one has converged (+7 s).
+    EXPECT_EQ(of.time_usec, static_cast<uint64_t>(sent_t[k] / kNsPerUs));
   }
   bool hb_from_flow = false;
   for (const auto& [f, hb] : rig.fc->received_of<Heartbeat>()) {
