@@ -4,6 +4,7 @@ vn_module(app
     event_bus.cpp
     http_api.cpp
     replay.cpp
+    record.cpp
     signals.cpp
     service.cpp
     hardware_sources.cpp
