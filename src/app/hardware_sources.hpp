@@ -17,7 +17,7 @@ struct HardwareSourceOptions {
   autodetect::DetectOptions
       detect;                   ///< probing seams; its open_i2c / open_serial also open drivers
   const Clock* clock{nullptr};  ///< driver clock (default: monotonic)
-  bool probe_uart{false};       ///< listen on UARTs for a TF-Luna (slow; off for `run`)
+  bool probe_uart{true};  ///< listen (never write) on UARTs for a TF-Luna; the FC port is excluded
   /// Camera factory for a device path (default: V4L2, or libcamera for camera.bus csi when built).
   std::function<std::unique_ptr<capture::CameraSource>(const CameraConfig&, const std::string&)>
       make_camera;

@@ -8,6 +8,7 @@
 #include <cstdlib>
 
 #include "app/hardware_sources.hpp"
+#include "app/health_socket.hpp"
 #include "app/signals.hpp"
 #include "autodetect/auto_flip.hpp"
 #include "autodetect/detect.hpp"
@@ -25,18 +26,6 @@
 
 namespace vn::app {
 namespace {
-
-mavlink::Firmware to_mavlink(Firmware f) {
-  switch (f) {
-    case Firmware::kArdupilot:
-      return mavlink::Firmware::kArduPilot;
-    case Firmware::kPx4:
-      return mavlink::Firmware::kPx4;
-    case Firmware::kInav:
-      return mavlink::Firmware::kInav;
-  }
-  return mavlink::Firmware::kArduPilot;
-}
 
 std::string mav_state_name(uint8_t s) {
   switch (s) {
@@ -100,6 +89,7 @@ struct Service::Impl {
   std::filesystem::path data_dir;
   ServiceSources src;
   std::unique_ptr<mavlink::Link> link;
+  std::unique_ptr<mavlink::Link> mirror;  // copy of everything sent to the FC (--mirror)
   std::unique_ptr<mavlink::Router> router;
   hal::FixedFcClockMap fc_clock;
   std::unique_ptr<imu::MavlinkRawImuSource> fc_imu;
@@ -107,6 +97,7 @@ struct Service::Impl {
   std::unique_ptr<rangefinder::DistanceSensorRelay> fc_range;  // the FC's DISTANCE_SENSOR
   scale::MavlinkLadder ladder;                                 // guarded by state_mutex
   std::unique_ptr<HttpApi> http;
+  std::unique_ptr<HealthSocket> health_socket;  // JSON lines for an on-board agent
   std::vector<int> subscriptions;
   bool started{false};
   std::atomic<bool> stopping{false};
@@ -300,18 +291,20 @@ Status Service::Impl::start() {
   auto l = mavlink::make_link(*url, mavlink::LinkOptions{}, clock);
   if (!l) return tl::unexpected(l.error());
   link = std::move(*l);
-  mavlink::RouterOptions ro;
-  ro.system_id = static_cast<uint8_t>(config->mavlink.system_id);
-  ro.fc_system_id = static_cast<uint8_t>(config->mavlink.fc_system_id);
-  ro.flow_component_id = static_cast<uint8_t>(config->mavlink.flow_component_id);
-  ro.vio_component_id = static_cast<uint8_t>(config->mavlink.vio_component_id);
-  ro.flow_component = is_flow_mode(config->mode) || config->mode == Mode::kOff;
-  ro.vio_component = is_vio_mode(config->mode);
+  // Ids, components for the mode and per-stream rates (mavlink.rates) from the config.
+  mavlink::RouterOptions ro = mavlink::router_options(*config);
   ro.critical_after_ns = opt.critical_after_ns;
-  ro.encoder.firmware = to_mavlink(config->firmware);
-  ro.encoder.target_system = ro.fc_system_id;
-  router = std::make_unique<mavlink::Router>(
-      ro, [this](std::span<const uint8_t> b) { return link->send(b); });
+  if (!opt.mirror_url.empty()) {
+    auto mu = mavlink::parse_link_url(opt.mirror_url);
+    if (!mu) return fail(ErrorCode::kInvalidArgument, "--mirror: {}", mu.error().message);
+    auto m = mavlink::make_link(*mu, mavlink::LinkOptions{}, clock);
+    if (!m) return fail(m.error().code, "--mirror: {}", m.error().message);
+    mirror = std::move(*m);
+  }
+  router = std::make_unique<mavlink::Router>(ro, [this](std::span<const uint8_t> b) {
+    if (mirror) (void)mirror->send(b);  // a dead mirror never holds up the autopilot's link
+    return link->send(b);
+  });
   link->set_receive_handler(
       [this](std::span<const uint8_t> b) { router->on_bytes(b, clock.now_ns()); });
 
@@ -354,6 +347,7 @@ Status Service::Impl::start() {
     ladder.on_vfr_hud(meta.t_rx_ns, static_cast<double>(m.alt_m));
   });
   link->start();
+  if (mirror) mirror->start();
 
   // 6. capture
   if (auto r = src.camera->open(); !r) return r;
@@ -390,7 +384,11 @@ Status Service::Impl::start() {
   if (auto r = build_and_queue(*config, first.effective); !r) return r;
   running_mode = first.effective;
 
-  // 10. pipeline and health
+  // 10. pipeline and health (the health socket exists before the thread that feeds it)
+  if (!opt.health_socket.empty()) {
+    health_socket = std::make_unique<HealthSocket>(HealthSocketOptions{.path = opt.health_socket});
+    if (auto r = health_socket->start(); !r) return r;
+  }
   estimator_thread = std::thread([this] { estimator_loop(); });
   health_thread = std::thread([this] { health_loop(); });
 
@@ -440,6 +438,7 @@ void Service::Impl::stop() {
   if (stopping.exchange(true)) return;
   if (opt.sd_notify) sd_notify(0, "STOPPING=1");
   if (http) http->stop();
+  if (health_socket) health_socket->stop();
   for (int id : subscriptions) self.bus_.unsubscribe(id);
   subscriptions.clear();
   frame_cv.notify_all();
@@ -461,6 +460,7 @@ void Service::Impl::stop() {
     }
   }
   if (link) link->stop();
+  if (mirror) mirror->stop();
 }
 
 void Service::Impl::bus_log(const std::string& level, const std::string& msg) {
@@ -559,6 +559,7 @@ void Service::Impl::estimator_loop() {
       // Only the companion's own reading goes to the FC: echoing its DISTANCE_SENSOR back is noise.
       refusal = router->publish(*out, ranges.from_companion ? &*range : nullptr, t_done);
       t_link = clock.now_ns();
+      if (opt.on_output) opt.on_output(*out);  // outside state_mutex: it may read the snapshot
     }
     std::lock_guard lock(state_mutex);
     ++stats.frames_estimated;
@@ -629,6 +630,7 @@ void Service::Impl::health_loop() {
       }
       auto j = health_json();
       self.bus_.publish(Event{Topic::kHealth, j, now});
+      if (health_socket) health_socket->publish(j.dump());
       if (auto w = write_file_atomic(data_dir / opt.state_file, j.dump(2) + "\n"); !w) {
         bus_log("warn", w.error().message);
       }

@@ -91,6 +91,12 @@ struct ServiceOptions {
   int64_t health_period_ns{kNsPerSec};    ///< snapshot period (1 Hz per DESIGN §4)
   bool sd_notify{true};                   ///< send READY=1 / WATCHDOG=1 when NOTIFY_SOCKET is set
   std::string state_file{"health.json"};  ///< snapshot file inside the data dir
+  std::string mirror_url;  ///< second link getting a copy of every frame sent to the FC ("" = none)
+  std::filesystem::path
+      health_socket;  ///< Unix socket streaming the snapshot as JSON lines ("" = off)
+  /// Observer of every estimator output (the simulator's scoring, tests); runs on the estimator
+  /// thread after the output was handed to the link, so it must not block.
+  std::function<void(const EstimatorOutput&)> on_output;
 };
 
 /// Per-stage latency of the pipeline [ms], over the last window of frames.

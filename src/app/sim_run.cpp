@@ -166,6 +166,22 @@ std::string format_summary(const SimSummary& s) {
   const double valid_pct = s.flow_outputs > 0 ? 100.0 * static_cast<double>(s.valid_flow_outputs) /
                                                     static_cast<double>(s.flow_outputs)
                                               : 0.0;
+  if (s.latency_exposure_to_estimate_ms) {
+    // A service run: the pipeline's own latency replaces the in-process cost figures.
+    return fmt::format(
+        "summary: mode={} running={}\n"
+        "  simulated:   {:.1f} s, {} frames estimated ({} dropped), {} IMU samples, {} range "
+        "readings\n"
+        "  outputs:     {} ({} flow, {} valid = {:.1f}%), {} sent to the autopilot, mean flow "
+        "quality {:.1f}\n"
+        "  velocity:    RMS error {}, max error {}\n"
+        "  latency:     exposure -> estimate {:.2f} ms mean, exposure -> link {:.2f} ms worst",
+        s.mode, s.estimator_id, s.duration_s, s.frames, s.frames_dropped.value_or(0), s.imu_samples,
+        s.range_readings, s.outputs, s.flow_outputs, s.valid_flow_outputs, valid_pct,
+        s.published.value_or(0), s.mean_flow_quality, opt(s.velocity_rms_m_s),
+        opt(s.velocity_max_m_s), *s.latency_exposure_to_estimate_ms,
+        s.latency_exposure_to_link_max_ms.value_or(0.0));
+  }
   return fmt::format(
       "summary: mode={} estimator={}\n"
       "  simulated:   {:.1f} s, {} frames, {} IMU samples, {} range readings\n"
@@ -196,6 +212,13 @@ std::string summary_json(const SimSummary& s) {
   j["meanRenderMs"] = s.mean_render_ms;
   j["meanEstimatorMs"] = s.mean_estimator_ms;
   j["maxEstimatorMs"] = s.max_estimator_ms;
+  const auto or_null = [](const auto& v) {
+    return v ? nlohmann::json(*v) : nlohmann::json(nullptr);
+  };
+  j["latencyExposureToEstimateMs"] = or_null(s.latency_exposure_to_estimate_ms);
+  j["latencyExposureToLinkMaxMs"] = or_null(s.latency_exposure_to_link_max_ms);
+  j["framesDropped"] = or_null(s.frames_dropped);
+  j["published"] = or_null(s.published);
   return j.dump(2);
 }
 

@@ -1,12 +1,14 @@
 #include "app/sim_service.hpp"
 
 #include <arpa/inet.h>
+#include <fmt/format.h>
 #include <netinet/in.h>
 #include <sys/socket.h>
 #include <unistd.h>
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 
 #include "capture_sim/sim_source.hpp"
 #include "mavlink/link.hpp"
@@ -189,6 +191,148 @@ std::string SimFcRig::companion_url() const {
 
 Result<mavlink::Firmware> parse_sim_firmware(const std::string& name) {
   return mavlink::parse_firmware(name);
+}
+
+namespace {
+
+// Horizontal truth velocity in body FRD (what a flow output's velocity is compared with).
+Vec2 truth_velocity_frd_of(const sim::GroundTruth& truth) {
+  const Vec3 v_body_flu = truth.T_world_body.linear().transpose() * truth.v_world_m_s;
+  return {v_body_flu.x(), -v_body_flu.y()};
+}
+
+// Running score of the service's outputs (written on the estimator thread).
+struct OutputScore {
+  std::mutex mutex;
+  int64_t outputs{0};
+  int64_t flow_outputs{0};
+  int64_t valid_flow_outputs{0};
+  double quality_sum{0.0};
+  double sq_err_sum{0.0};
+  int64_t err_count{0};
+  double max_err{0.0};
+  std::optional<double> last_err;
+  EstimatorState state{EstimatorState::kOff};
+  int quality{0};
+  int features{0};
+};
+
+}  // namespace
+
+Result<SimSummary> run_sim_service(const SimServiceRunOptions& o, const SimServiceCallbacks& cb) {
+  const Clock& clock = MonotonicClock::instance();
+  auto world = SimWorld::create(o.world, clock);
+  if (!world) return tl::unexpected(world.error());
+  Config config = o.config;
+  config.camera.width = o.world.sim.camera.width;
+  config.camera.height = o.world.sim.camera.height;
+  config.camera.fps = o.world.sim.camera_fps;
+  std::unique_ptr<SimFcRig> rig;
+  if (o.mavlink_url.empty()) {
+    mavlink::SimFcOptions fo;
+    fo.firmware = config.firmware;
+    auto r = SimFcRig::start(fo, **world, clock);
+    if (!r) return tl::unexpected(r.error());
+    rig = std::move(*r);
+    config.mavlink.url = rig->companion_url();
+  } else {
+    config.mavlink.url = o.mavlink_url;
+  }
+  std::filesystem::path data_dir = o.data_dir;
+  if (data_dir.empty()) data_dir = std::filesystem::temp_directory_path() / "vision-nav-sim";
+  config.data_dir = std::filesystem::absolute(data_dir).string();
+
+  auto score = std::make_shared<OutputScore>();
+  const SimWorld* w = world->get();
+  ServiceOptions so;
+  so.config = config;
+  so.sources = (*world)->sources_factory();
+  so.skip_profile_gate = true;  // the simulator is not a vehicle
+  so.http_port = o.http_port;
+  so.http_token = o.http_token;
+  so.web_root = o.web_root;
+  so.mirror_url = o.mirror_url;
+  so.sd_notify = o.sd_notify;
+  const int64_t shift_ns = s_to_ns((*world)->sim_options().timeshift_cam_imu_s);
+  so.on_output = [score, w, shift_ns](const EstimatorOutput& out) {
+    std::lock_guard lock(score->mutex);
+    ++score->outputs;
+    score->state = out.state;
+    score->features = out.feature_count;
+    if (!out.flow) return;
+    ++score->flow_outputs;
+    score->quality = out.flow->flow_quality;
+    score->quality_sum += out.flow->flow_quality;
+    if (out.flow->flow_quality <= 0) return;
+    ++score->valid_flow_outputs;
+    if (auto v = flow_velocity_frd_m_s(*out.flow)) {
+      // Truth at the output's sample time on the IMU (truth) clock, as run_sim scores it.
+      const double err = (*v - truth_velocity_frd_of(w->truth_at(out.t_ns + shift_ns))).norm();
+      score->sq_err_sum += err * err;
+      ++score->err_count;
+      score->max_err = std::max(score->max_err, err);
+      score->last_err = err;
+    }
+  };
+  Service service(so, clock);
+  if (auto r = service.start(); !r) return tl::unexpected(r.error());
+  if (cb.started) {
+    cb.started(fmt::format("http://{}:{}/", config.http.bind, service.http_port()),
+               config.mavlink.url);
+  }
+  const int64_t t0 = clock.now_ns();
+  const int64_t start_ns = (*world)->sim_options().start_ns;
+  const int64_t end_ns = (*world)->end_ns();
+  const auto period_ns = s_to_ns(o.status_interval_s);
+  int64_t next_status_ns = t0 + period_ns;
+  int64_t outputs_at_last = 0;
+  const int rc = service.run_until_signal([&] {
+    const int64_t now = clock.now_ns();
+    if (cb.status && now >= next_status_ns) {
+      SimStatus st;
+      st.t_s = ns_to_s(std::max<int64_t>(0, now - start_ns));
+      st.estimator_id = std::string(to_string(service.running_mode()));
+      std::lock_guard lock(score->mutex);
+      st.state = score->state;
+      st.flow_quality = score->quality;
+      st.feature_count = score->features;
+      st.output_rate_hz = static_cast<double>(score->outputs - outputs_at_last) /
+                          ns_to_s(now - next_status_ns + period_ns);
+      st.velocity_error_m_s = score->last_err;
+      outputs_at_last = score->outputs;
+      next_status_ns = now + period_ns;
+      cb.status(st);
+    }
+    return now > end_ns;
+  });
+  const auto stats = service.pipeline_stats();
+  service.stop();
+  if (rig) rig->stop();
+  if (rc != 0) return fail(ErrorCode::kInternal, "service ended with status {}", rc);
+
+  SimSummary s;
+  s.estimator_id = std::string(to_string(service.running_mode()));
+  s.mode = std::string(to_string(o.config.mode));
+  s.duration_s = ns_to_s(std::max<int64_t>(0, std::min(clock.now_ns(), end_ns) - start_ns));
+  s.frames = static_cast<int64_t>(stats.frames_estimated);
+  s.imu_samples = static_cast<int64_t>(stats.imu_samples);
+  s.range_readings = static_cast<int64_t>(stats.range_readings);
+  s.latency_exposure_to_estimate_ms = stats.latency.exposure_to_estimate_ms;
+  s.latency_exposure_to_link_max_ms = stats.latency.exposure_to_link_ms_max;
+  s.frames_dropped = static_cast<int64_t>(stats.frames_dropped);
+  s.published = static_cast<int64_t>(stats.published);
+  std::lock_guard lock(score->mutex);
+  s.outputs = score->outputs;
+  s.flow_outputs = score->flow_outputs;
+  s.valid_flow_outputs = score->valid_flow_outputs;
+  if (score->flow_outputs > 0) {
+    s.mean_flow_quality = score->quality_sum / static_cast<double>(score->flow_outputs);
+  }
+  if (score->err_count > 0) {
+    s.velocity_rms_m_s = std::sqrt(score->sq_err_sum / static_cast<double>(score->err_count));
+    s.velocity_max_m_s = score->max_err;
+  }
+  return s;
 }
 
 }  // namespace vn::app

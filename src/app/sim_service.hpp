@@ -5,6 +5,8 @@
 
 #include <atomic>
 #include <cstdint>
+#include <filesystem>
+#include <functional>
 #include <memory>
 #include <mutex>
 #include <optional>
@@ -12,6 +14,7 @@
 #include <thread>
 
 #include "app/service.hpp"
+#include "app/sim_run.hpp"
 #include "core/time.hpp"
 #include "mavlink/sim_fc.hpp"
 #include "rangefinder/sim.hpp"
@@ -93,5 +96,32 @@ class SimFcRig {
 
 /// Maps a MAVLink firmware to the FC model's (same names).
 Result<mavlink::Firmware> parse_sim_firmware(const std::string& name);
+
+/// `vision-nav sim` / `serve-sim`: the real service on the simulator.
+struct SimServiceRunOptions {
+  SimWorldOptions world;           ///< trajectory, camera, sensors, duration
+  Config config;                   ///< mode, firmware, estimator settings (link/camera set here)
+  std::string mavlink_url;         ///< external autopilot or GCS instead of the simulated FC
+  std::string mirror_url;          ///< copy of every frame sent to the autopilot ("" = none)
+  int http_port{8080};             ///< API port (0 = any free one)
+  std::string http_token;          ///< bearer token for mutating calls ("" = refused)
+  std::string web_root;            ///< dashboard files served at / ("" = none)
+  std::filesystem::path data_dir;  ///< calibration and state (default: a temp dir)
+  double status_interval_s{1.0};   ///< how often the status callback runs [s]
+  bool sd_notify{false};           ///< READY/WATCHDOG to systemd when NOTIFY_SOCKET is set
+};
+
+/// Callbacks of a simulator service run (on the caller's thread).
+struct SimServiceCallbacks {
+  /// Once, after the service started: the API URL and the autopilot link URL.
+  std::function<void(const std::string& api_url, const std::string& link_url)> started;
+  /// Every status_interval_s: live figures (velocity error against truth).
+  std::function<void(const SimStatus&)> status;
+};
+
+/// Runs the service on the simulator until the flight ends or SIGINT/SIGTERM, scoring every
+/// flow output against ground truth (as the in-process `run_sim` does).
+Result<SimSummary> run_sim_service(const SimServiceRunOptions& options,
+                                   const SimServiceCallbacks& callbacks = {});
 
 }  // namespace vn::app
