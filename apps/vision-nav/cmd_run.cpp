@@ -14,6 +14,8 @@ Command add_run(CLI::App& root) {
     std::string config{"/etc/vision-nav/vision-nav.yaml"};
     std::string web_root;
     std::string data_dir;
+    std::string mirror;
+    std::string health_socket;
   };
   auto o = std::make_shared<Opts>();
   auto* cmd = root.add_subcommand(
@@ -21,11 +23,17 @@ Command add_run(CLI::App& root) {
   cmd->add_option("--config", o->config, "YAML config file")->capture_default_str();
   cmd->add_option("--web-root", o->web_root, "dashboard files to serve at /");
   cmd->add_option("--data-dir", o->data_dir, "override the config's data_dir");
+  cmd->add_option("--mirror", o->mirror,
+                  "copy every frame sent to the autopilot to this link (udp://host:port, ...)");
+  cmd->add_option("--health-socket", o->health_socket,
+                  "stream the health snapshot as JSON lines on this Unix socket");
   return {cmd, [o] {
             vn::app::ServiceOptions so;
             so.config_path = o->config;
             so.web_root = o->web_root;
             if (!o->data_dir.empty()) so.data_dir = o->data_dir;
+            so.mirror_url = o->mirror;
+            so.health_socket = o->health_socket;
             vn::app::Service service(so);
             if (auto r = service.start(); !r) {
               std::cerr << "vision-nav run: " << r.error().message << "\n";

@@ -33,6 +33,7 @@ struct SimCli {
   std::string token;
   std::string web_root;
   std::string data_dir;
+  std::string health_socket;
   int width{0};  // 0 = 320 for the real-time service, the simulator's default for --fast
 };
 
@@ -69,6 +70,7 @@ int cmd_sim_service(const SimCli& cli, vn::app::SimRunOptions run) {
   o.http_token = cli.token;
   o.web_root = cli.web_root;
   o.data_dir = cli.data_dir;
+  o.health_socket = cli.health_socket;
   o.sd_notify = true;
   const bool tty = ::isatty(STDOUT_FILENO) != 0;
   vn::app::SimServiceCallbacks cb;
@@ -221,6 +223,8 @@ Command add_sim(CLI::App& root) {
   sim->add_option("--token", cli->token, "Bearer token for mutating API calls");
   sim->add_option("--web-root", cli->web_root, "Dashboard files to serve at /");
   sim->add_option("--data-dir", cli->data_dir, "Calibration and state dir (default: a temp dir)");
+  sim->add_option("--health-socket", cli->health_socket,
+                  "Stream the health snapshot as JSON lines on this Unix socket");
   sim->add_option("--width", cli->width,
                   "Simulated image width [px], 4:3 (default 320 in real time, 640 with --fast)")
       ->check(CLI::Range(64, 1280));

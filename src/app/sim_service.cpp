@@ -253,6 +253,7 @@ Result<SimSummary> run_sim_service(const SimServiceRunOptions& o, const SimServi
   so.web_root = o.web_root;
   so.mirror_url = o.mirror_url;
   so.sd_notify = o.sd_notify;
+  so.health_socket = o.health_socket;
   const int64_t shift_ns = s_to_ns((*world)->sim_options().timeshift_cam_imu_s);
   so.on_output = [score, w, shift_ns](const EstimatorOutput& out) {
     std::lock_guard lock(score->mutex);

@@ -109,6 +109,7 @@ struct SimServiceRunOptions {
   std::filesystem::path data_dir;  ///< calibration and state (default: a temp dir)
   double status_interval_s{1.0};   ///< how often the status callback runs [s]
   bool sd_notify{false};           ///< READY/WATCHDOG to systemd when NOTIFY_SOCKET is set
+  std::filesystem::path health_socket;  ///< JSON-lines health stream ("" = off)
 };
 
 /// Callbacks of a simulator service run (on the caller's thread).

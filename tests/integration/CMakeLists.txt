@@ -5,6 +5,6 @@ vn_test(test_service THREADED SOURCES test_service.cpp DEPS vn_app vn_calibratio
 vn_test(test_cli_tools SOURCES test_cli_tools.cpp DEPS vn_core vn_mavlink nlohmann_json::nlohmann_json)
 target_compile_definitions(test_cli_tools PRIVATE VN_CLI_PATH="$<TARGET_FILE:vision-nav>")
 add_dependencies(test_cli_tools vision-nav)
-vn_test(test_process SOURCES test_process.cpp DEPS vn_mavlink)
+vn_test(test_process SOURCES test_process.cpp DEPS vn_mavlink nlohmann_json::nlohmann_json)
 target_compile_definitions(test_process PRIVATE VN_CLI_PATH="$<TARGET_FILE:vision-nav>")
 add_dependencies(test_process vision-nav)

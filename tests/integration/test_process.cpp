@@ -15,10 +15,12 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <array>
 #include <chrono>
 #include <cstring>
 #include <filesystem>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
 
@@ -113,11 +115,22 @@ TEST(Process, SimServiceSpeaksSystemdAndStopsCleanly) {
   socklen_t len = sizeof(in);
   ASSERT_EQ(::getsockname(udp.fd, reinterpret_cast<sockaddr*>(&in), &len), 0);
   const std::string url = "udp://127.0.0.1:" + std::to_string(ntohs(in.sin_port));
+  // The mirror (a ground station or a logger) gets a copy of every frame.
+  Fd mirror(::socket(AF_INET, SOCK_DGRAM | SOCK_CLOEXEC, 0));
+  in.sin_port = 0;
+  ASSERT_EQ(::bind(mirror.fd, reinterpret_cast<sockaddr*>(&in), sizeof(in)), 0);
+  len = sizeof(in);
+  ASSERT_EQ(::getsockname(mirror.fd, reinterpret_cast<sockaddr*>(&in), &len), 0);
+  const std::string mirror_url = "udp://127.0.0.1:" + std::to_string(ntohs(in.sin_port));
+  const std::string health_path = (dir / "health.sock").string();
 
-  std::vector<std::string> args = {
-      VN_CLI_PATH, "sim",       "--duration", "60",         "--quiet",
-      "--fps",     "15",        "--width",    "160",        "--http-port",
-      "0",         "--mavlink", url,          "--data-dir", (dir / "data").string()};
+  std::vector<std::string> args = {VN_CLI_PATH,   "sim",        "--duration",
+                                   "60",          "--quiet",    "--fps",
+                                   "15",          "--width",    "160",
+                                   "--http-port", "0",          "--mavlink",
+                                   url,           "--data-dir", (dir / "data").string(),
+                                   "--mirror",    mirror_url,   "--health-socket",
+                                   health_path};
   std::vector<char*> argv;
   for (auto& a : args) argv.push_back(a.data());
   argv.push_back(nullptr);
@@ -155,6 +168,35 @@ TEST(Process, SimServiceSpeaksSystemdAndStopsCleanly) {
                          std::chrono::seconds(30)));
   EXPECT_TRUE(pump_until([&] { return seen.flow_messages >= 10; }, std::chrono::seconds(30)))
       << "flow messages at the autopilot: " << seen.flow_messages;
+
+  // The mirror saw the same stream; the health socket gives one snapshot per line.
+  {
+    vn::mavlink::Parser mp;
+    Observed mseen;
+    Fd none(::socket(AF_UNIX, SOCK_DGRAM | SOCK_CLOEXEC, 0));
+    for (int i = 0; i < 100 && mseen.flow_messages < 5; ++i)
+      drain(none.fd, mirror.fd, mp, mseen, 50);
+    EXPECT_GE(mseen.flow_messages, 5) << "the mirror got no OPTICAL_FLOW";
+    Fd hs(::socket(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0));
+    sockaddr_un ha{};
+    ha.sun_family = AF_UNIX;
+    std::memcpy(ha.sun_path, health_path.c_str(), health_path.size() + 1);
+    ASSERT_EQ(::connect(hs.fd, reinterpret_cast<sockaddr*>(&ha), sizeof(ha)), 0);
+    std::string lines;
+    std::array<char, 8192> buf{};
+    for (int i = 0; i < 100 && std::count(lines.begin(), lines.end(), '\n') < 2; ++i) {
+      pollfd p{hs.fd, POLLIN, 0};
+      if (::poll(&p, 1, 50) <= 0) continue;
+      const ssize_t n = ::recv(hs.fd, buf.data(), buf.size(), 0);
+      if (n <= 0) break;
+      lines.append(buf.data(), static_cast<size_t>(n));
+    }
+    ASSERT_GE(std::count(lines.begin(), lines.end(), '\n'), 2) << lines;
+    const auto first = nlohmann::json::parse(lines.substr(0, lines.find('\n')), nullptr, false);
+    ASSERT_TRUE(first.is_object()) << lines.substr(0, 200);
+    EXPECT_EQ(first["mode"], "optical_flow");
+    EXPECT_TRUE(first.contains("preArmReport"));
+  }
 
   // SIGHUP reloads (sim has no config file: refused, logged) and does not stop the process.
   ASSERT_EQ(::kill(pid, SIGHUP), 0);
