@@ -25,6 +25,32 @@ int b64_value(char c) {
   return -1;
 }
 
+// Largest calibration image side accepted from a bundle [px] (the camera config's own limit).
+constexpr uint32_t kMaxBundleImageSide = 4096;
+
+// PNG signature and IHDR width/height within kMaxBundleImageSide, without decoding.
+Status check_png_header(std::string_view png, size_t index) {
+  constexpr std::string_view kSignature("\x89PNG\r\n\x1a\n", 8);
+  if (png.size() < 24 || png.substr(0, 8) != kSignature || png.substr(12, 4) != "IHDR") {
+    return fail(ErrorCode::kParse,
+                "bundle.frames[{}].png: not a decodable image (no PNG header, {} bytes)", index,
+                png.size());
+  }
+  const auto be32 = [&](size_t at) {
+    uint32_t v = 0;
+    for (size_t k = 0; k < 4; ++k) v = (v << 8) | static_cast<uint8_t>(png[at + k]);
+    return v;
+  };
+  const uint32_t w = be32(16);
+  const uint32_t h = be32(20);
+  if (w == 0 || h == 0 || w > kMaxBundleImageSide || h > kMaxBundleImageSide) {
+    return fail(ErrorCode::kInvalidArgument,
+                "bundle.frames[{}].png: {}x{} px is outside 1..{} per side", index, w, h,
+                kMaxBundleImageSide);
+  }
+  return ok();
+}
+
 std::string_view model_name(DistortionModel m) {
   return m == DistortionModel::kEquidistant ? "equidistant" : "radtan";
 }
@@ -286,6 +312,17 @@ Result<CalibrationInput> load_euroc_bundle(const std::filesystem::path& dir, siz
 
 Result<CalibrationResult> run_calibration(const CalibrationInput& input, const RunnerOptions& o,
                                           const ProgressFn& progress) {
+  // The camchain goes into data_dir and nowhere else: a name with a directory part ("../x",
+  // "/etc/x", "sub/x") would let whoever sets it write outside.
+  if (!o.data_dir.empty()) {
+    const std::filesystem::path name(o.camchain_filename);
+    if (o.camchain_filename.empty() || name.has_parent_path() || name.is_absolute() ||
+        o.camchain_filename == "." || o.camchain_filename == "..") {
+      return fail(ErrorCode::kInvalidArgument,
+                  "camchain_filename '{}': must be a plain file name inside the data dir",
+                  o.camchain_filename);
+    }
+  }
   const AprilGrid grid = input.target ? *input.target : o.grid;
   if (auto st = validate(grid); !st) return tl::unexpected(st.error());
   if (input.frames.empty()) return fail(ErrorCode::kInvalidArgument, "bundle.frames: no frames");
@@ -321,6 +358,9 @@ Result<CalibrationResult> run_calibration(const CalibrationInput& input, const R
     } else {
       if (f.png.empty())
         return fail(ErrorCode::kInvalidArgument, "bundle.frames[{}].png: empty", i);
+      // A few hundred kB of PNG can claim 20000x20000 px; read the size from IHDR before
+      // decoding so a bundle cannot make the service allocate gigabytes.
+      if (auto st = check_png_header(f.png, i); !st) return tl::unexpected(st.error());
       const cv::Mat buf(1, static_cast<int>(f.png.size()), CV_8U, const_cast<char*>(f.png.data()));
       images[i] = cv::imdecode(buf, cv::IMREAD_GRAYSCALE);
       if (images[i].empty()) {
