@@ -21,6 +21,8 @@ set(CPACK_DEBIAN_FILE_NAME DEB-DEFAULT)
 set(CPACK_DEBIAN_PACKAGE_SECTION "misc")
 # Configure with -DCMAKE_INSTALL_PREFIX=/usr for a .deb (the unit names the binary by full path).
 set(CPACK_PACKAGING_INSTALL_PREFIX ${CMAKE_INSTALL_PREFIX})
-# The default config is the operator's file: dpkg keeps local edits on upgrade.
-set(CPACK_DEBIAN_PACKAGE_CONFFILES "/etc/vision-nav/vision-nav.yaml")
+# The default config is the operator's file: dpkg keeps local edits on upgrade. CPack's DEB
+# generator takes conffiles only as an extra control file (there is no CONFFILES variable).
+file(WRITE ${CMAKE_BINARY_DIR}/packaging/conffiles "/etc/vision-nav/vision-nav.yaml\n")
+set(CPACK_DEBIAN_PACKAGE_CONTROL_EXTRA ${CMAKE_BINARY_DIR}/packaging/conffiles)
 include(CPack)

@@ -8,3 +8,6 @@ add_dependencies(test_cli_tools vision-nav)
 vn_test(test_process SOURCES test_process.cpp DEPS vn_mavlink nlohmann_json::nlohmann_json)
 target_compile_definitions(test_process PRIVATE VN_CLI_PATH="$<TARGET_FILE:vision-nav>")
 add_dependencies(test_process vision-nav)
+# Staged install + .deb (issue 7 item 8); runs the installed binary, so it needs it built.
+add_test(NAME test_install COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/test_install.sh ${CMAKE_BINARY_DIR})
+set_tests_properties(test_install PROPERTIES TIMEOUT 900)
