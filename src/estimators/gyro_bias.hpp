@@ -1,26 +1,30 @@
 #pragma once
-// Online gyro-bias estimate for the flow estimators. Pure: samples and frame intervals in, a
-// bias vector out; no clocks, no I/O.
+// Online gyro-bias estimate for the flow estimators. Pure: samples and measurements in, a bias
+// vector out; no clocks, no I/O.
 //
-// Why not image stillness alone: x/y rotation and translation give the same image motion
-// (flow = ω − v/h), so only a still image (v ≈ 0 and ω ≈ 0) tells the gyro's mean is bias. A
-// hovering multirotor drifts by centimetres per second, so at 1 m the image moves tens of mrad/s
-// — about ten times a typical bias — and is almost never still. Two references are observable
-// in flight instead:
-//  - gravity, for the axes perpendicular to it: roll/pitch of a flying vehicle stay bounded, so
-//    a gyro that keeps turning the predicted "up" away from the accelerometer's is biased
-//    (Mahony's integral term). A real steady rotation about a horizontal axis also turns the
-//    specific force in the body and is not absorbed. Learning stops while the body rotates fast
-//    (manoeuvres tilt the thrust, which the accelerometer reads as "up") or turns about the
-//    vertical (a banked turn has a real, steady horizontal rate component).
-//  - the image rotation about the optical axis, which translation does not produce: the gyro
-//    about that axis minus the image's rotation rate is bias, used only while that rotation is
-//    slow (at a 2 rad/s spin a 1 % scale or sync error would look like 20 mrad/s of bias).
-// When the whole image is still (translation and rotation ≈ 0 over several frames) the gyro
-// mean is bias on every axis; that is used too, mostly on the ground before take-off.
-// The estimate is bounded to a MEMS gyro's plausible zero-rate offset and starts with a short
-// time constant that lengthens as it learns, so the first seconds give a usable start-up bias.
+// Why not image stillness or gravity alone. x/y rotation and translation give the same image
+// motion (flow = ω − v/h), so only a still image (v ≈ 0 and ω ≈ 0) says the gyro's mean is bias;
+// a hovering multirotor drifts by centimetres per second, so at 1 m its image moves tens of
+// mrad/s — ten times a typical bias — and is almost never still. The accelerometer of a
+// multirotor reads the thrust direction, not gravity, whenever it accelerates, and the small
+// tilts of a hover change at mrad/s — the size of the bias — so "gyro vs accelerometer up"
+// learns the hover's own tilting as bias (tried: it made the 5 m runs worse).
+//
+// What is observable instead is the consistency of three sensors through the kinematics:
+//   v̇ = f − g·up (body axes, plus the ω × v term),  u̇p = up × (ω_gyro − b),
+//   flow velocity d·(ω_gyro − flow) = v + d·(b_y, −b_x)   (body FLU, raw gyro)
+// A bias error makes the predicted tilt drift, the tilt makes the accelerometer-integrated
+// velocity drift as g·t²/2, and the flow-measured velocity does not: a 1 mrad/s error shows as
+// ~2 cm/s within 2 s. A small Kalman filter on [v_x, v_y, up_x, up_y, b_x, b_y] does this (the
+// same information an autopilot's EKF uses). A real steady rotation is in the gyro input and the
+// model, so it is not absorbed; fast rotation (large timing and scale errors) skips updates.
+// About the optical axis the image itself measures the rotation (translation does not rotate the
+// image): gyro − image rotation rate is bias there, used only while that rotation is slow (at a
+// 2 rad/s spin a 1 % scale or sync error would look like 20 mrad/s of bias).
+// The estimate is bounded to a MEMS gyro's plausible zero-rate offset and is applied only once
+// the filter's own uncertainty is small, so the first seconds of flow give the start-up bias.
 
+#include <Eigen/Core>
 #include <cstdint>
 #include <optional>
 
@@ -31,61 +35,62 @@ namespace vn::estimators {
 
 /// Tuning of the gyro-bias estimate; none of it depends on a particular gyro's bias value.
 struct GyroBiasOptions {
-  bool enabled{true};               ///< false: the bias stays zero
-  double max_bias_rad_s{0.035};     ///< bound per axis (2°/s: above a calibrated MEMS offset)
-  double tilt_tau_s{1.0};           ///< predicted "up" follows the accelerometer this fast [s]
-  /// Bias time constant = seconds learned so far (a running mean: unbiased from the start),
-  /// clamped to [tau_start_s, tau_final_s].
-  double tau_start_s{2.0};
-  double tau_final_s{30.0};  ///< longest time constant (tracks temperature drift) [s]
-  double max_rate_rad_s{0.1};       ///< learn from gravity only while |ω| is below this [rad/s]
-  double max_vertical_rate_rad_s{0.05};  ///< ... and |ω about the vertical| below this [rad/s]
-  double gravity_tolerance{0.05};   ///< ... and |specific force| within this fraction of g
-  double releveling_rad{0.05};      ///< tilt disagreement that re-levels instead of learning
-  double axis_tau_s{30.0};  ///< longest time constant of the optical-axis term (same schedule)
-  double axis_max_rate_rad_s{0.5};  ///< image-rotation term only below this rate [rad/s]
-  double still_rate_rad_s{0.01};    ///< image translation and rotation rate below this = still
-  double still_min_s{0.5};          ///< stillness must last this long before it is used [s]
-  double still_tau_s{0.5};  ///< time constant of the stillness term (its input is the run mean) [s]
-  double min_learned_s{1.0};        ///< bias() is zero until this much learning [s]
+  bool enabled{true};                 ///< false: the bias stays zero
+  double max_bias_rad_s{0.035};       ///< bound per axis (2°/s: above a calibrated MEMS offset)
+  double prior_bias_std_rad_s{0.01};  ///< initial uncertainty of the horizontal bias
+  double apply_std_rad_s{0.004};  ///< horizontal bias used once its std is below this (prior/2.5)
+  double accel_noise{0.03};  ///< specific-force noise + model error (vibration, drag) [m/s²/√Hz]
+  double tilt_noise{0.002};  ///< gyro angle random walk + model error [rad/√s]
+  double bias_walk{5e-5};    ///< bias random walk [rad/s/√s] (temperature drift)
+  double velocity_noise_m_s{0.005};    ///< flow velocity noise per frame, floor [m/s]
+  double velocity_noise_per_m{0.005};  ///< ... plus this per metre of distance (5 mrad/s)
+  double max_update_rate_rad_s{0.6};   ///< no velocity update while |ω| exceeds this
+  double innovation_gate_sigma{4.0};   ///< velocity updates beyond this many σ are dropped
+  double axis_tau_s{30.0};  ///< longest time constant of the optical-axis term (a running mean)
+  double axis_tau_start_s{0.2};     ///< its shortest time constant (a running mean from the start)
+  double axis_max_rate_rad_s{0.5};  ///< optical-axis term only below this rate [rad/s]
+  double axis_min_learned_s{1.0};   ///< optical-axis bias applied after this much learning
 };
 
-/// Estimates the gyro bias (body FLU, rad/s) from gravity, the image's rotation about the optical
-/// axis and image stillness. Not thread-safe.
+/// Estimates the gyro bias (body FLU, rad/s): horizontal axes from IMU + flow velocity
+/// kinematics, the optical axis from the image rotation. Not thread-safe.
 class GyroBiasEstimator {
  public:
   explicit GyroBiasEstimator(GyroBiasOptions options = {});
 
-  /// Feeds one IMU sample (strictly increasing time; others are ignored).
+  /// Feeds one IMU sample (strictly increasing time; others are ignored): prediction.
   void add_imu(const ImuSample& sample);
-  /// Feeds one frame interval: gyro integral over it (body FLU, raw, rad), the image-measured
-  /// camera rotation about the optical axis (rad, right-handed about +axis) and the image
-  /// translation (rad, camera x/y); `axis_body` is the optical axis in body FLU. Invalid image
-  /// measurements must not be passed (call still_break() instead).
-  void add_frame_interval(double dt_s, const Vec3& gyro_delta_rad, double image_axis_rot_rad,
-                          const Vec2& image_shift_rad, const Vec3& axis_body);
-  /// An interval without a usable image measurement: ends any stillness run.
-  void still_break();
-  /// Current bias [rad/s], body FLU; zero until enough has been learned.
+  /// A velocity measured from one frame interval's flow with the RAW gyro, body FLU x/y [m/s]
+  /// (= v + d·(b_y, −b_x)), `distance_m` the flow scale, `lag_s` how long before the newest IMU
+  /// sample the interval's middle was (its acceleration over that lag is allowed for).
+  void add_flow_velocity(const Vec2& v_raw_flu, double distance_m, double lag_s);
+  /// One frame interval's rotation about the optical axis: raw gyro integral over it (body
+  /// FLU, rad) and the camera rotation the image measured about +axis (rad).
+  void add_axis_rotation(double dt_s, const Vec3& gyro_delta_rad, double image_axis_rot_rad,
+                         const Vec3& axis_body);
+  /// Current bias [rad/s], body FLU; each part zero until it is known well enough.
   [[nodiscard]] Vec3 bias() const;
-  /// Seconds of learning so far (gravity + stillness), for diagnostics.
-  [[nodiscard]] double learned_s() const { return learned_s_; }
+  /// Standard deviation of the horizontal bias estimate [rad/s] (x, y).
+  [[nodiscard]] Vec2 horizontal_std() const;
   /// Forgets everything.
   void reset();
 
  private:
-  void clamp_bias();
+  using Vec6 = Eigen::Matrix<double, 6, 1>;
+  using Mat6 = Eigen::Matrix<double, 6, 6>;
+  void init_filter(const Vec3& up);
 
   GyroBiasOptions options_;
-  Vec3 bias_{Vec3::Zero()};
-  Vec3 up_est_{Vec3::UnitZ()};  // world up in body FLU, propagated with the corrected gyro
-  bool up_init_{false};
+  Vec6 x_{Vec6::Zero()};  // v_x, v_y [m/s], up_x, up_y, b_x, b_y [rad/s]
+  Mat6 P_{Mat6::Zero()};
+  bool filter_init_{false};
+  bool has_velocity_{false};  // v has been measured at least once
   std::optional<int64_t> last_imu_ns_;
-  double learned_s_{0.0};
+  Vec3 last_gyro_{Vec3::Zero()};
+  Vec2 last_accel_h_{Vec2::Zero()};  // horizontal body acceleration of the model [m/s²]
+  double bias_axis_{0.0};            // along axis_
+  Vec3 axis_{Vec3::Zero()};
   double axis_learned_s_{0.0};
-  // Stillness run: gyro and time summed over consecutive still intervals.
-  Vec3 still_gyro_rad_{Vec3::Zero()};
-  double still_s_{0.0};
 };
 
 }  // namespace vn::estimators
