@@ -51,8 +51,10 @@ struct Stats {
     sq_rate += rate_err.squaredNorm();
     sq_vel += vel_err.squaredNorm();
   }
-  [[nodiscard]] double rate_rms() const { return valid ? std::sqrt(sq_rate / valid) : NAN; }
-  [[nodiscard]] double vel_rms() const { return valid ? std::sqrt(sq_vel / valid) : NAN; }
+  [[nodiscard]] double rate_rms() const {
+    return valid ? std::sqrt(sq_rate / valid) : std::nan("");
+  }
+  [[nodiscard]] double vel_rms() const { return valid ? std::sqrt(sq_vel / valid) : std::nan(""); }
   [[nodiscard]] double valid_fraction() const { return total ? double(valid) / total : 0.0; }
 };
 

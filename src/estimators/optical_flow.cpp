@@ -41,10 +41,27 @@ Mat3 flow_R_body_cam(const EstimatorParams& params) {
   return r_flu * base;
 }
 
+int flow_frames_per_output(double frame_period_s, double output_rate_hz, double min_spacing_s,
+                           double jitter_allowance) {
+  if (!(frame_period_s > 0.0) || !(output_rate_hz > 0.0)) return 1;
+  int n = 1;
+  while (n < 1000 && static_cast<double>(n) * frame_period_s <
+                         (1.0 - jitter_allowance) * std::max(0.0, min_spacing_s)) {
+    ++n;
+  }
+  // The rate error falls while n·T is below the target period and rises after: walk up.
+  const auto err = [&](int k) {
+    return std::abs(1.0 / (static_cast<double>(k) * frame_period_s) - output_rate_hz);
+  };
+  while (n < 1000 && err(n + 1) <= err(n)) ++n;
+  return n;
+}
+
 OpticalFlowOptions FlowEstimatorBase::from_params(const EstimatorParams& params,
                                                   OpticalFlowOptions base) {
   base.output_rate_hz = params.config.output_rate_hz;
   base.flow_quality_min = params.config.flow_quality_min;
+  if (params.config.firmware != Firmware::kArdupilot) base.min_output_spacing_ns = 0;
   return base;
 }
 
@@ -56,6 +73,8 @@ FlowEstimatorBase::FlowEstimatorBase(bool use_rangefinder, const CameraCalibrati
       options_(options),
       processor_(std::move(processor)),
       aligner_(options.aligner),
+      gyro_bias_(options.gyro_bias),
+      sync_meter_(options.sync),
       R_frd_flu_(frd_from_flu()),
       R_body_cam_(R_body_cam) {
   R_frd_sensor_ = R_frd_flu_ * R_body_cam * R_cam_sensor();
@@ -104,6 +123,7 @@ Result<std::unique_ptr<OpticalFlowNoRangeEstimator>> OpticalFlowNoRangeEstimator
 
 void FlowEstimatorBase::add_imu(const ImuSample& sample) {
   if (!aligner_.push(sample)) return;  // out of order: dropped, never reordered
+  gyro_bias_.add_imu(sample);
   update_attitude(sample);
 }
 
@@ -123,7 +143,7 @@ void FlowEstimatorBase::update_attitude(const ImuSample& s) {
   const double dt = ns_to_s(s.t_sample_ns - last_imu_ns_);
   last_imu_ns_ = s.t_sample_ns;
   if (external_fresh || dt <= 0.0 || dt > 0.1) return;
-  Vec3 omega = s.gyro_rad_s;
+  Vec3 omega = s.gyro_rad_s - gyro_bias_.bias();
   // Mahony-style correction toward gravity, only when the accelerometer reads about 1 g.
   if (a_norm > 0.8 * 9.81 && a_norm < 1.2 * 9.81) {
     const Vec3 up_est = q_world_body_.conjugate() * Vec3::UnitZ();
@@ -207,14 +227,22 @@ std::optional<EstimatorOutput> FlowEstimatorBase::add_frame(const Frame& frame) 
     prev_frame_ns_ = t;
     return std::nullopt;
   }
+  const auto interval = static_cast<double>(t - *prev_frame_ns_);
+  // Smoothed so one late frame does not change the window length.
+  frame_period_ns_ = frame_period_ns_ > 0.0 ? 0.9 * frame_period_ns_ + 0.1 * interval : interval;
   pending_.push_back({*prev_frame_ns_, t, *m});
   prev_frame_ns_ = t;
   drain_pending(t);
 
   if (!window_) return std::nullopt;
-  const auto period_ns = static_cast<int64_t>(1e9 / options_.output_rate_hz);
-  if (static_cast<double>(window_->dt_ns) <
-      options_.min_window_fraction * static_cast<double>(period_ns)) {
+  const double spacing_ns = static_cast<double>(options_.min_output_spacing_ns);
+  const int n = flow_frames_per_output(frame_period_ns_ * 1e-9, options_.output_rate_hz,
+                                       spacing_ns * 1e-9, options_.frame_jitter_allowance);
+  // Due after n frames' worth of time (a dropped frame's long interval counts for two), never
+  // under the spacing floor.
+  const auto dt = static_cast<double>(window_->dt_ns);
+  if (dt < (static_cast<double>(n) - 0.5) * frame_period_ns_ ||
+      dt < (1.0 - options_.frame_jitter_allowance) * spacing_ns) {
     return std::nullopt;
   }
   return emit();
@@ -231,9 +259,11 @@ void FlowEstimatorBase::drain_pending(int64_t now_cam_ns) {
     accumulate(f, gyro ? std::optional<imu::GyroWindow>(*gyro) : std::nullopt);
     pending_.pop_front();
   }
-  // Samples older than the oldest window still needed are of no further use.
-  const int64_t keep_from = (pending_.empty() ? now_cam_ns : pending_.front().t0_cam_ns) +
-                            s_to_ns(camera_.timeshift_cam_imu_s) - kNsPerSec;
+  // Samples older than the oldest window still needed (and the sync meter's history) are of
+  // no further use.
+  const int64_t oldest = std::min(pending_.empty() ? now_cam_ns : pending_.front().t0_cam_ns,
+                                  now_cam_ns - options_.imu_history_ns);
+  const int64_t keep_from = oldest + s_to_ns(camera_.timeshift_cam_imu_s) - kNsPerSec;
   aligner_.prune_before(keep_from);
 }
 
@@ -258,7 +288,35 @@ void FlowEstimatorBase::accumulate(const PendingFrame& f,
   w.inliers_min = std::min(w.inliers_min, f.m.inliers);
   w.tracked_min = std::min(w.tracked_min, f.m.tracked);
   if (gyro) {
-    w.gyro_frd += R_frd_flu_ * gyro->delta_angle_rad;
+    // Where the bias goes (DESIGN §3, §6): the image motion is what the camera saw and stays raw
+    // — ArduPilot reads only flow_rate_x/y and subtracts its own gyro, whose bias its EKF
+    // estimates; correcting the flow would subtract the bias twice. The bias belongs to the gyro
+    // we report: integrated_{x,y,z}gyro are the rotation over the window, which PX4 subtracts
+    // from the flow (and our velocity extras use), so they carry ∫(ω − b) dt. PX4's own
+    // flow-gyro bias filter then sees ~0 residual.
+    const double dt_s = ns_to_s(f.t1_cam_ns - f.t0_cam_ns);
+    w.gyro_frd += R_frd_flu_ * (gyro->delta_angle_rad - gyro_bias_.bias() * dt_s);
+    if (f.m.valid) {
+      // Camera rotation about +optical axis is minus the image-content rotation.
+      gyro_bias_.add_axis_rotation(dt_s, gyro->delta_angle_rad, -f.m.rotation_rad,
+                                   R_body_cam_.col(2));
+      const int64_t shift_ns = s_to_ns(camera_.timeshift_cam_imu_s);
+      const Height h = height_at(f.t1_cam_ns + shift_ns);
+      if (use_rangefinder_ && h.fresh) {
+        // This frame's velocity with the raw gyro (DESIGN §6 formula, FRD → FLU).
+        const Vec3 flow_frd = R_frd_sensor_ * Vec3(f.m.delta_norm.x(), f.m.delta_norm.y(), 0.0);
+        const Vec3 gyro_frd = R_frd_flu_ * gyro->delta_angle_rad;
+        const Vec2 v_flu(h.distance_m * (flow_frd.y() - gyro_frd.y()) / dt_s,
+                         h.distance_m * (flow_frd.x() - gyro_frd.x()) / dt_s);
+        const double mid_imu_s = 0.5 * ns_to_s(f.t0_cam_ns + f.t1_cam_ns) + ns_to_s(shift_ns);
+        gyro_bias_.add_flow_velocity(v_flu, h.distance_m,
+                                     ns_to_s(aligner_.newest_ns()) - mid_imu_s);
+      }
+      // Only the rotation about the optical axis is free of translation: the sync meter
+      // compares that with the gyro along the same axis.
+      sync_meter_.add_axis_rotation(f.t0_cam_ns, f.t1_cam_ns, R_body_cam_.col(2),
+                                    -f.m.rotation_rad);
+    }
   } else {
     w.gyro_ok = false;
   }
@@ -321,10 +379,26 @@ EstimatorOutput FlowEstimatorBase::emit() {
   out.extras["range_fresh"] = h.fresh ? 1.0 : 0.0;
   if (h.fresh) out.extras["height_m"] = h.height_m;
   out.extras["gyro_fresh"] = w.gyro_ok ? 1.0 : 0.0;
+  const Vec3 bias_frd = R_frd_flu_ * gyro_bias_.bias();
+  out.extras["gyro_bias_x_rad_s"] = bias_frd.x();
+  out.extras["gyro_bias_y_rad_s"] = bias_frd.y();
+  out.extras["gyro_bias_z_rad_s"] = bias_frd.z();
   if (h.fresh && w.gyro_ok && f.flow_quality > 0) {
     // FRD body velocity from the compensated flow (DESIGN §6).
     out.extras["velocity_x_m_s"] = h.distance_m * (f.integrated_y - f.integrated_ygyro) / dt;
     out.extras["velocity_y_m_s"] = -h.distance_m * (f.integrated_x - f.integrated_xgyro) / dt;
+  }
+  if (!last_sync_measure_ns_ ||
+      w.t1_cam_ns - *last_sync_measure_ns_ >= options_.sync_measure_period_ns) {
+    last_sync_measure_ns_ = w.t1_cam_ns;
+    // nullopt while the rotation about the optical axis does not vary enough to show timing:
+    // the last real measurement (if any) stays; never a made-up 0.
+    if (auto sq = sync_meter_.measure(aligner_, camera_.timeshift_cam_imu_s)) sync_ = *sq;
+  }
+  if (sync_) {
+    out.sync_offset_ms = sync_->abs_offset_ms;
+    out.extras["sync_offset_signed_ms"] = sync_->offset_ms;
+    out.extras["sync_observations"] = static_cast<double>(sync_->observations);
   }
   out.flow = f;
   return out;
@@ -333,9 +407,14 @@ EstimatorOutput FlowEstimatorBase::emit() {
 void FlowEstimatorBase::reset() {
   processor_.reset();
   aligner_.clear();
+  gyro_bias_.reset();
+  sync_meter_.clear();
+  last_sync_measure_ns_.reset();
+  sync_.reset();
   state_ = EstimatorState::kInit;
   good_streak_ = 0;
   prev_frame_ns_.reset();
+  frame_period_ns_ = 0.0;
   pending_.clear();
   window_.reset();
   last_range_.reset();

@@ -7,7 +7,8 @@
 // y right, z down), as PX4's OPTICAL_FLOW_RAD and ArduPilot's OPTICAL_FLOW expect:
 //   integrated_x  = flow about body +x [rad] ≈ ∫ωx dt − vy·dt/h   (image +u = body +y)
 //   integrated_y  = flow about body +y [rad] ≈ ∫ωy dt + vx·dt/h   (image +v = body −x)
-//   integrated_{x,y,z}gyro = ∫ω dt about the same FRD axes [rad] (NaN when the gyro is stale)
+//   integrated_{x,y,z}gyro = ∫(ω − b) dt about the same FRD axes [rad] (NaN when the gyro is
+//                   stale), b the online gyro bias (gyro_bias.hpp); the flow itself stays raw
 //   flow_rate_z   = image rotation about the optical axis expressed as a rate about body +z
 // so a pure rotation gives integrated_x == integrated_xgyro, moving forward gives +y, right
 // gives −x. The camera mount (calibration T_body_cam, or the default downward mount, then the
@@ -16,6 +17,8 @@
 // range, for a camera aligned with the rangefinder; tilt is compensated for any misalignment);
 // extras["height_m"] holds the vertical height. Body-frame velocity from an output (FRD, m/s):
 //   vx = d·(integrated_y − integrated_ygyro)/dt,  vy = −d·(integrated_x − integrated_xgyro)/dt.
+// sync_offset_ms: |camera-IMU timing residual| from the image rotation about the optical axis vs
+// the gyro (imu/sync_quality.hpp); empty until that rotation has varied enough to measure it.
 
 #include <cstdint>
 #include <deque>
@@ -24,7 +27,9 @@
 #include <string_view>
 
 #include "estimators/base.hpp"
+#include "estimators/gyro_bias.hpp"
 #include "flow/flow_processor.hpp"
+#include "imu/sync_quality.hpp"
 #include "imu/time_aligner.hpp"
 
 namespace vn::estimators {
@@ -33,10 +38,16 @@ namespace vn::estimators {
 struct OpticalFlowOptions {
   flow::FlowOptions flow;           ///< the image processor
   imu::TimeAlignerOptions aligner;  ///< the IMU ring
-  double output_rate_hz{20.0};      ///< config output_rate_hz: target rate of outputs [Hz]
-  /// An output is due once its window spans this fraction of the output period: ArduPilot's
-  /// EKF3 drops flow samples closer than ~50 ms, so windows are never much shorter than it.
-  double min_window_fraction{0.9};
+  GyroBiasOptions gyro_bias;        ///< online gyro bias removed from the reported gyro
+  imu::SyncQualityOptions sync;     ///< camera-IMU sync meter (image vs gyro rotation)
+  /// The sync meter is evaluated this often (it costs a few ms; the offset changes slowly).
+  int64_t sync_measure_period_ns{2'000'000'000};
+  int64_t imu_history_ns{5'000'000'000};  ///< IMU kept for the sync meter's observations
+  double output_rate_hz{20.0};            ///< config output_rate_hz: target rate of outputs [Hz]
+  /// Shortest output window [ns]: ArduPilot's EKF3 drops flow samples closer than 50 ms
+  /// (sensorIntervalMin_ms); from_params() sets 0 for PX4/iNav, which accumulate any rate.
+  int64_t min_output_spacing_ns{50'000'000};
+  double frame_jitter_allowance{0.03};      ///< frames may run this fraction fast against the floor
   int flow_quality_min{50};                 ///< config flow_quality_min: below → degraded
   int64_t range_timeout_ns{500'000'000};    ///< no valid range for this long → stale (degraded)
   int64_t scale_timeout_ns{2'000'000'000};  ///< no-range mode: pick older than this → static rung
@@ -55,6 +66,14 @@ struct OpticalFlowOptions {
 /// (or the default downward mount while the calibration is a placeholder), then the config's
 /// mount_rpy_deg (roll, pitch, yaw in degrees about body FRD x, y, z).
 Mat3 flow_R_body_cam(const EstimatorParams& params);
+
+/// Frames per output (windows are whole frame intervals): of the counts whose window is at least
+/// min_spacing_s (less the jitter allowance), the one whose rate is closest to output_rate_hz;
+/// ties go to the longer window. E.g. 30 fps at 20 Hz → 2 (15 Hz: one frame, 30 Hz, is both
+/// farther and, for ArduPilot, under 50 ms); 60 fps → 3; 25 fps → 1 for PX4 (25 Hz), 2 for
+/// ArduPilot (40 ms would be dropped).
+int flow_frames_per_output(double frame_period_s, double output_rate_hz, double min_spacing_s,
+                           double jitter_allowance = 0.03);
 
 /// Shared machinery of `optical_flow` and `optical_flow_no_range`.
 class FlowEstimatorBase : public Estimator {
@@ -77,6 +96,8 @@ class FlowEstimatorBase : public Estimator {
   [[nodiscard]] const Mat3& R_frd_sensor() const { return R_frd_sensor_; }
   /// The options in use.
   [[nodiscard]] const OpticalFlowOptions& options() const { return options_; }
+  /// Gyro bias currently removed from integrated_{x,y,z}gyro [rad/s], body FLU.
+  [[nodiscard]] Vec3 gyro_bias() const { return gyro_bias_.bias(); }
 
  protected:
   FlowEstimatorBase(bool use_rangefinder, const CameraCalibration& camera, const Mat3& R_body_cam,
@@ -122,13 +143,18 @@ class FlowEstimatorBase : public Estimator {
   OpticalFlowOptions options_;
   flow::FlowProcessor processor_;
   imu::TimeAligner aligner_;
-  Mat3 R_frd_sensor_;  // camera-derived flow (sensor axes) → body FRD
+  GyroBiasEstimator gyro_bias_;
+  imu::SyncQualityMeter sync_meter_;
+  std::optional<int64_t> last_sync_measure_ns_;
+  std::optional<imu::SyncQuality> sync_;  // latest measurement (kept until a new one)
+  Mat3 R_frd_sensor_;                     // camera-derived flow (sensor axes) → body FRD
   Mat3 R_frd_flu_;
   Mat3 R_body_cam_;  // camera optical frame → body FLU
 
   EstimatorState state_{EstimatorState::kInit};
   int good_streak_{0};
   std::optional<int64_t> prev_frame_ns_;
+  double frame_period_ns_{0.0};  // smoothed frame interval (0 = none yet)
   std::deque<PendingFrame> pending_;
   std::optional<Window> window_;
 

@@ -32,7 +32,16 @@ void SyncQualityMeter::add_image_rotation(int64_t t0_cam_ns, int64_t t1_cam_ns,
                                           const Vec3& delta_angle_body_rad) {
   if (t1_cam_ns <= t0_cam_ns) return;
   std::lock_guard lock(mutex_);
-  obs_.push_back({t0_cam_ns, t1_cam_ns, delta_angle_body_rad});
+  obs_.push_back({t0_cam_ns, t1_cam_ns, delta_angle_body_rad, Vec3::Zero()});
+  while (obs_.size() > options_.window) obs_.pop_front();
+}
+
+void SyncQualityMeter::add_axis_rotation(int64_t t0_cam_ns, int64_t t1_cam_ns,
+                                         const Vec3& axis_body, double angle_rad) {
+  if (t1_cam_ns <= t0_cam_ns || !(axis_body.norm() > 0.5) || !std::isfinite(angle_rad)) return;
+  const Vec3 axis = axis_body.normalized();
+  std::lock_guard lock(mutex_);
+  obs_.push_back({t0_cam_ns, t1_cam_ns, axis * angle_rad, axis});
   while (obs_.size() > options_.window) obs_.pop_front();
 }
 
@@ -87,7 +96,11 @@ std::optional<SyncQuality> SyncQualityMeter::measure(const TimeAligner& aligner,
           aligner.integrate_gyro(obs[i].t0_ns, obs[i].t1_ns, timeshift_cam_imu_s + extra_ms * 1e-3);
       if (!w) return std::numeric_limits<double>::infinity();
       const double dt = ns_to_s(obs[i].t1_ns - obs[i].t0_ns);
-      sum += ((w->delta_angle_rad - obs[i].delta_rad) / dt).squaredNorm();
+      const Vec3 d =
+          obs[i].axis.isZero()
+              ? Vec3(w->delta_angle_rad - obs[i].delta_rad)
+              : Vec3(obs[i].axis * (obs[i].axis.dot(w->delta_angle_rad)) - obs[i].delta_rad);
+      sum += (d / dt).squaredNorm();
       ++n;
     }
     return n == 0 ? std::numeric_limits<double>::infinity() : sum / static_cast<double>(n);
@@ -122,6 +135,7 @@ std::optional<SyncQuality> SyncQualityMeter::measure(const TimeAligner& aligner,
   }
   double best_ms = coarse_best_ms + best * options_.step_ms;
   const bool at_limit = std::abs(best_ms) >= options_.search_ms - 1e-9;
+  double std_ms = 0.0;
   if (!at_limit && best > -fine && best < fine) {
     // Parabola through the best grid point and its neighbours for sub-step resolution.
     const double c0 = costs[static_cast<size_t>(best + fine - 1)];
@@ -129,6 +143,13 @@ std::optional<SyncQuality> SyncQualityMeter::measure(const TimeAligner& aligner,
     const double c2 = costs[static_cast<size_t>(best + fine + 1)];
     const double denom = c0 - 2.0 * c1 + c2;
     if (denom > 0.0) best_ms += 0.5 * (c0 - c2) / denom * options_.step_ms;
+    // cost(Δ) ≈ σ² + a·Δ² with a = mean squared rate slope: var(Δ̂) = σ² / (n·a).
+    const double a = denom / (2.0 * options_.step_ms * options_.step_ms);
+    std_ms = a > 0.0 ? std::sqrt(c1 / (static_cast<double>(n_used) * a))
+                     : std::numeric_limits<double>::infinity();
+    if (!(std_ms <= options_.max_std_ms)) return std::nullopt;
+  } else if (at_limit && !(cost(best_ms) < options_.edge_min_improvement * cost(0.0))) {
+    return std::nullopt;
   }
   SyncQuality q;
   q.offset_ms = best_ms;
@@ -137,6 +158,7 @@ std::optional<SyncQuality> SyncQualityMeter::measure(const TimeAligner& aligner,
   q.residual_rms_rad_s = std::sqrt(cost(0.0));
   q.best_residual_rms_rad_s = std::sqrt(cost(best_ms));
   q.observations = n_used;
+  q.std_ms = std_ms;
   q.at_search_limit = at_limit;
   return q;
 }

@@ -31,6 +31,12 @@ struct SyncQualityOptions {
   double coarse_step_ms{4.0};   ///< first pass over the whole search range [ms]
   double step_ms{1.0};          ///< second pass around the coarse best, then a parabola [ms]
   double min_rate_std_rad_s{0.05};  ///< rotation-rate variation needed to see timing at all
+  /// Least-squares standard deviation of the offset above this → no estimate: the rate varies,
+  /// but too slowly against the image noise for the timing to show (a flat cost curve).
+  double max_std_ms{3.0};
+  /// A best shift on the edge of the search counts only if its residual is below this fraction
+  /// of the residual at the calibrated shift (else the curve is just flat).
+  double edge_min_improvement{0.5};
 };
 
 /// One measurement.
@@ -41,6 +47,7 @@ struct SyncQuality {
   double residual_rms_rad_s{0.0};       ///< image vs gyro rate residual at the calibrated shift
   double best_residual_rms_rad_s{0.0};  ///< residual at the best shift
   size_t observations{0};               ///< image intervals used
+  double std_ms{0.0};  ///< least-squares standard deviation of offset_ms (0 at the search edge)
   bool at_search_limit{false};  ///< best shift on the edge of the search: true offset may be larger
 };
 
@@ -52,6 +59,11 @@ class SyncQualityMeter {
   /// The rotation the estimator measured between two frames, in the body frame [rad] (already
   /// rotated from camera to body by the extrinsics), for the interval [t0_cam, t1_cam].
   void add_image_rotation(int64_t t0_cam_ns, int64_t t1_cam_ns, const Vec3& delta_angle_body_rad);
+  /// The rotation measured about one body axis only (unit `axis_body`, e.g. a flow camera's
+  /// optical axis: its x/y image motion mixes rotation with translation): the gyro is compared
+  /// along that axis alone. Do not mix with add_image_rotation in one meter.
+  void add_axis_rotation(int64_t t0_cam_ns, int64_t t1_cam_ns, const Vec3& axis_body,
+                         double angle_rad);
   /// Measures against `aligner` with the calibrated `timeshift_cam_imu_s`. nullopt when there
   /// are too few observations, the gyro does not cover them, or the motion is too smooth for
   /// timing to be observable (constant rate). Costs ~60 gyro integrations per observation:
@@ -68,6 +80,7 @@ class SyncQualityMeter {
     int64_t t0_ns;
     int64_t t1_ns;
     Vec3 delta_rad;
+    Vec3 axis;  // zero: full 3-D comparison; else compare the gyro along this unit axis
   };
   SyncQualityOptions options_;
   mutable std::mutex mutex_;

@@ -138,7 +138,8 @@ class Rig {
       const Mat3 r = exp_so3(omega_cam * tau);  // R_scene_cam
       ImuSample s;
       s.t_sample_ns = imu_t_ns_;
-      s.gyro_rad_s = imu_t_ns_ >= t0_ns_ ? Vec3(R_flu_frd * m.omega_frd) : Vec3::Zero();
+      s.gyro_rad_s =
+          (imu_t_ns_ >= t0_ns_ ? Vec3(R_flu_frd * m.omega_frd) : Vec3::Zero()) + gyro_bias_flu;
       // Specific force at constant velocity: +g up; scene z is down (the start optical axis).
       s.accel_m_s2 = R_body_cam_ * r.transpose() * Vec3(0, 0, -9.81);
       est_.add_imu(s);
@@ -157,6 +158,7 @@ class Rig {
     }
   }
   void skip_range_to(int64_t t_ns) { range_t_ns_ = t_ns; }
+  Vec3 gyro_bias_flu{Vec3::Zero()};  // added to every gyro sample [rad/s]
   [[nodiscard]] int64_t now_ns() const { return t0_ns_ + s_to_ns(frame_ / fps_); }
 
  private:
@@ -353,6 +355,61 @@ TEST(OpticalFlowEstimator, ThirtyFpsWindowsAreNeverShorterThanTheOutputPeriod) {
   for (const auto& o : outs) {
     EXPECT_NEAR(static_cast<double>(o.flow->integration_time_us), 66'667.0, 2.0);
   }
+}
+
+TEST(OpticalFlowEstimator, OutputRateIsTheClosestWholeFrameRateAboveTheSpacingFloor) {
+  // (frame period, target rate, floor) → frames per output.
+  EXPECT_EQ(flow_frames_per_output(1.0 / 30, 20.0, 0.05), 2);  // 15 Hz; 30 Hz is farther
+  EXPECT_EQ(flow_frames_per_output(1.0 / 30, 20.0, 0.0), 2);   // PX4 too: |15−20| < |30−20|
+  EXPECT_EQ(flow_frames_per_output(1.0 / 60, 20.0, 0.05), 3);  // exactly 20 Hz
+  EXPECT_EQ(flow_frames_per_output(1.0 / 25, 20.0, 0.0), 1);   // PX4: 25 Hz
+  EXPECT_EQ(flow_frames_per_output(1.0 / 25, 20.0, 0.05), 2);  // ArduPilot: 40 ms is dropped
+  EXPECT_EQ(flow_frames_per_output(1.0 / 22, 20.0, 0.05), 2);  // 45 ms windows would be too
+  EXPECT_EQ(flow_frames_per_output(1.0 / 30, 30.0, 0.0), 1);
+  EXPECT_EQ(flow_frames_per_output(1.0 / 30, 30.0, 0.05), 2);
+  EXPECT_EQ(flow_frames_per_output(1.0 / 30, 10.0, 0.05), 3);
+  EXPECT_EQ(flow_frames_per_output(1.0 / 90, 20.0, 0.05), 5);  // 4 frames = 44 ms < 50
+  EXPECT_EQ(flow_frames_per_output(1.0 / 120, 20.0, 0.05), 6);
+}
+
+TEST(OpticalFlowEstimator, TwentyFiveFpsGivesTwentyFiveHzToPx4AndTwelveToArdupilot) {
+  for (const Firmware fw : {Firmware::kPx4, Firmware::kArdupilot}) {
+    auto p = params_for(calibration());
+    p.config.firmware = fw;
+    auto est = make_of(p);
+    Rig rig(*est, R_body_cam_downward(), 2.0, 25.0);
+    const auto outs = rig.run(Motion{Vec3::Zero(), Vec3(0.6, 0, 0)}, 26);  // 1 s
+    const bool px4 = fw == Firmware::kPx4;
+    ASSERT_EQ(outs.size(), px4 ? 25u : 12u) << to_string(fw);
+    for (const auto& o : outs) {
+      EXPECT_NEAR(static_cast<double>(o.flow->integration_time_us), px4 ? 40'000.0 : 80'000.0, 2.0);
+    }
+  }
+}
+
+TEST(OpticalFlowEstimator, GyroBiasIsRemovedFromTheReportedGyroNotFromTheFlow) {
+  auto est = make_of(params_for(calibration()));
+  Rig rig(*est, R_body_cam_downward(), 1.0, 30.0);
+  const Vec3 bias_flu(0.004, -0.003, 0.002);
+  rig.gyro_bias_flu = bias_flu;
+  const auto outs = rig.run(Motion{}, 120);  // 4 s still
+  ASSERT_GT(outs.size(), 50u);
+  const auto& last = outs.back();
+  const double dt = static_cast<double>(last.flow->integration_time_us) * 1e-6;
+  // Bias in FRD: (x, −y, −z) of FLU.
+  EXPECT_NEAR(last.extras.at("gyro_bias_x_rad_s"), 0.004, 3e-4);
+  EXPECT_NEAR(last.extras.at("gyro_bias_y_rad_s"), 0.003, 3e-4);
+  EXPECT_NEAR(last.extras.at("gyro_bias_z_rad_s"), -0.002, 3e-4);
+  // The reported gyro is the true rotation (0), not the raw 4 mrad/s; the flow stays raw (0).
+  EXPECT_NEAR(last.flow->integrated_xgyro / dt, 0.0, 3e-4);
+  EXPECT_NEAR(last.flow->integrated_ygyro / dt, 0.0, 3e-4);
+  EXPECT_NEAR(last.flow->integrated_zgyro / dt, 0.0, 3e-4);
+  EXPECT_NEAR(last.flow->flow_rate_x, 0.0, 2e-3);
+  EXPECT_NEAR(last.extras.at("velocity_x_m_s"), 0.0, 1e-3);
+  EXPECT_NEAR(last.extras.at("velocity_y_m_s"), 0.0, 1e-3);
+  // The first output comes before any learning: raw gyro.
+  const double dt0 = static_cast<double>(outs.front().flow->integration_time_us) * 1e-6;
+  EXPECT_NEAR(outs.front().flow->integrated_xgyro / dt0, 0.004, 1e-3);
 }
 
 TEST(OpticalFlowEstimator, GyroIsIntegratedOverTheShiftedFrameInterval) {

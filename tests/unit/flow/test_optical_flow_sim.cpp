@@ -2,8 +2,12 @@
 // backward, right and left, rotation compensation, a 90° mount yaw, and velocity recovered from
 // the output (v = d·(flow − gyro)/dt) against the simulator's ground truth.
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <string>
 
 #include "estimators/optical_flow.hpp"
 #include "estimators/optical_flow_sim.hpp"
@@ -175,6 +179,67 @@ TEST(OpticalFlowOnSim, NinetyDegreeMountYawKeepsSignsAndVelocity) {
     ASSERT_GT(n, 80) << via_config;
     EXPECT_LT(std::sqrt(sq / n), 0.1) << via_config;
   }
+}
+
+}  // namespace
+}  // namespace vn::estimators
+
+namespace vn::estimators {
+namespace {
+
+// Camera-IMU sync (issue 5): the estimator feeds the image rotation about the optical axis to
+// the sync meter. The simulator's camera lags the IMU by 30 ms (timeshift −0.030 s); the
+// estimator is told `calibrated_shift_s`, so the meter should find the difference. Excitation:
+// a hover at 1.5 m with the yaw swinging ±0.8 rad at 1.5 rad/s (a trajectory file written here).
+std::string yaw_swing_file() {
+  const auto path = std::filesystem::temp_directory_path() /
+                    ("vn_yaw_swing_" + std::to_string(::getpid()) + ".txt");
+  std::ofstream f(path);
+  for (int i = 0; i <= 200; ++i) {
+    const double t = 0.05 * i;
+    const double yaw = 0.8 * std::sin(1.5 * t);
+    f << t << ' ' << 0.1 * std::sin(0.3 * t) << " 0 1.5 0 0 " << std::sin(yaw / 2) << ' '
+      << std::cos(yaw / 2) << '\n';
+  }
+  return path.string();
+}
+
+std::vector<sr::Sample> sync_run(const std::string& trajectory, double calibrated_shift_s) {
+  sim::SimOptions o = small(trajectory, 1.5, 1.5, 8.0);
+  o.file_attitude = true;
+  o.timeshift_cam_imu_s = -0.030;
+  o.yaw_rate_rad_s = 1.0;
+  return run(o, [&](EstimatorParams& p) { p.camera.timeshift_cam_imu_s = calibrated_shift_s; })
+      .samples;
+}
+
+TEST(OpticalFlowOnSim, SyncOffsetFindsAnUncalibratedCameraDelay) {
+  const std::string file = yaw_swing_file();
+  const auto samples = sync_run("file:" + file, -0.010);
+  std::filesystem::remove(file);
+  ASSERT_GT(samples.size(), 100u);
+  // Not measured before the meter has enough observations: empty, not 0.
+  EXPECT_FALSE(samples.front().out.sync_offset_ms.has_value());
+  const auto& last = samples.back().out;
+  ASSERT_TRUE(last.sync_offset_ms.has_value());
+  // True extra shift: −30 − (−10) = −20 ms.
+  EXPECT_NEAR(*last.sync_offset_ms, 20.0, 3.0);
+  EXPECT_NEAR(last.extras.at("sync_offset_signed_ms"), -20.0, 3.0);
+}
+
+TEST(OpticalFlowOnSim, SyncOffsetIsNearZeroWhenCalibrated) {
+  const std::string file = yaw_swing_file();
+  const auto samples = sync_run("file:" + file, -0.030);
+  std::filesystem::remove(file);
+  ASSERT_TRUE(samples.back().out.sync_offset_ms.has_value());
+  EXPECT_LT(*samples.back().out.sync_offset_ms, 3.0);
+}
+
+TEST(OpticalFlowOnSim, SyncOffsetStaysEmptyWithoutRotationExcitation) {
+  // Hover: the yaw only wanders (≈0.01 rad/s), too smooth for timing to show.
+  const auto samples = sync_run("hover", -0.010);
+  ASSERT_GT(samples.size(), 100u);
+  for (const auto& s : samples) EXPECT_FALSE(s.out.sync_offset_ms.has_value());
 }
 
 }  // namespace
