@@ -27,6 +27,7 @@ Command add_serve_sim(CLI::App& root) {
     std::string web_root;
     std::string trajectory{"figure8"};
     double fps{15.0};
+    int width{320};  // the soak picks a smaller size when the renderer cannot keep 60 fps
   };
   auto o = std::make_shared<Opts>();
   auto* cmd = root.add_subcommand(
@@ -45,6 +46,9 @@ Command add_serve_sim(CLI::App& root) {
   cmd->add_option("--web-root", o->web_root, "dashboard files to serve at /");
   cmd->add_option("--trajectory", o->trajectory, "simulated trajectory")->capture_default_str();
   cmd->add_option("--fps", o->fps, "simulated camera rate [Hz]; the renderer must keep real time")
+      ->capture_default_str();
+  cmd->add_option("--width", o->width, "simulated image width [px]; height is 3/4 of it")
+      ->check(CLI::Range(64, 640))
       ->capture_default_str();
   return {cmd, [o] {
             vn::Config config;
@@ -72,11 +76,12 @@ Command add_serve_sim(CLI::App& root) {
             wo.sim.duration_s = o->duration_s;
             // 320x240: the renderer keeps real time on a small companion-class CPU at this size
             // (at 640x480 a loaded 2-core machine falls seconds behind and every sample is stale).
-            wo.sim.camera.width = 320;
-            wo.sim.camera.height = 240;
-            wo.sim.camera.fx = wo.sim.camera.fy = 200.0;
-            wo.sim.camera.cx = 159.5;
-            wo.sim.camera.cy = 119.5;
+            // Other widths scale the same 4:3 camera (same field of view).
+            wo.sim.camera.width = o->width;
+            wo.sim.camera.height = o->width * 3 / 4;
+            wo.sim.camera.fx = wo.sim.camera.fy = 200.0 * o->width / 320.0;
+            wo.sim.camera.cx = (wo.sim.camera.width - 1) / 2.0;
+            wo.sim.camera.cy = (wo.sim.camera.height - 1) / 2.0;
             wo.sim.camera_fps = o->fps;
             config.camera.width = wo.sim.camera.width;
             config.camera.height = wo.sim.camera.height;
@@ -118,7 +123,8 @@ Command add_serve_sim(CLI::App& root) {
             }
             std::cout << "vision-nav serve-sim: " << o->mode << " on " << o->firmware << " via "
                       << config.mavlink.url << ", API http://127.0.0.1:" << service.http_port()
-                      << "/api/v1/health, data " << config.data_dir << std::endl;  // flushed: scripts wait for it
+                      << "/api/v1/health, data " << config.data_dir
+                      << std::endl;  // flushed: scripts wait for it
             const int64_t end_ns = (*world)->end_ns();
             const int rc = service.run_until_signal(
                 [&] { return vn::MonotonicClock::instance().now_ns() > end_ns; });
