@@ -1,0 +1,4 @@
+# Fault injection through the real service on the simulator (issue 12 §2). An integration test,
+# in its own folder so it builds without touching tests/integration/.
+vn_test(test_fault_injection THREADED SOURCES test_rangefinder_recovery.cpp
+        DEPS vn_app vn_mavlink vn_httplib nlohmann_json::nlohmann_json)
