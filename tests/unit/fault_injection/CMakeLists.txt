@@ -1,4 +1,4 @@
 # Fault injection through the real service on the simulator (issue 12 §2). An integration test,
 # in its own folder so it builds without touching tests/integration/.
-vn_test(test_fault_injection THREADED SOURCES test_rangefinder_recovery.cpp
+vn_test(test_fault_injection THREADED SOURCES test_rangefinder_recovery.cpp test_fc_link_loss.cpp
         DEPS vn_app vn_mavlink vn_httplib nlohmann_json::nlohmann_json)
