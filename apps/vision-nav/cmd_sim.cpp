@@ -34,6 +34,7 @@ struct SimCli {
   std::string web_root;
   std::string data_dir;
   std::string health_socket;
+  bool truth_from_fc{false};
   int width{0};  // 0 = 320 for the real-time service, the simulator's default for --fast
 };
 
@@ -71,6 +72,7 @@ int cmd_sim_service(const SimCli& cli, vn::app::SimRunOptions run) {
   o.web_root = cli.web_root;
   o.data_dir = cli.data_dir;
   o.health_socket = cli.health_socket;
+  o.truth_from_fc = cli.truth_from_fc;
   o.sd_notify = true;
   const bool tty = ::isatty(STDOUT_FILENO) != 0;
   vn::app::SimServiceCallbacks cb;
@@ -223,6 +225,9 @@ Command add_sim(CLI::App& root) {
   sim->add_option("--token", cli->token, "Bearer token for mutating API calls");
   sim->add_option("--web-root", cli->web_root, "Dashboard files to serve at /");
   sim->add_option("--data-dir", cli->data_dir, "Calibration and state dir (default: a temp dir)");
+  sim->add_flag("--truth-from-fc", cli->truth_from_fc,
+                "Autopilot in the loop: render along the pose the --mavlink autopilot reports "
+                "(SIM_STATE from ArduPilot SITL, else LOCAL_POSITION_NED + ATTITUDE)");
   sim->add_option("--health-socket", cli->health_socket,
                   "Stream the health snapshot as JSON lines on this Unix socket");
   sim->add_option("--width", cli->width,

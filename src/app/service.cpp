@@ -346,6 +346,7 @@ Status Service::Impl::start() {
     std::lock_guard lock(state_mutex);
     ladder.on_vfr_hud(meta.t_rx_ns, static_cast<double>(m.alt_m));
   });
+  if (src.attach_router) src.attach_router(*router);
   link->start();
   if (mirror) mirror->start();
 

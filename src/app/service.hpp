@@ -70,6 +70,9 @@ struct ServiceSources {
   std::optional<Mode> suggested_mode;  ///< autodetect's suggestion
   std::string suggested_mode_reason;   ///< why
   std::vector<std::string> problems;   ///< devices configured or found but not usable (logged)
+  /// Called once with the router before the link starts: sources that follow FC telemetry
+  /// subscribe here (the autopilot-in-the-loop simulator).
+  std::function<void(mavlink::Router&)> attach_router;
 };
 
 /// Builds the sources for a config (called once at start).

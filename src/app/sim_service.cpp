@@ -10,6 +10,7 @@
 #include <chrono>
 #include <cmath>
 
+#include "app/fc_truth.hpp"
 #include "capture_sim/sim_source.hpp"
 #include "mavlink/link.hpp"
 #include "sim/calibration.hpp"
@@ -221,8 +222,32 @@ struct OutputScore {
 
 Result<SimSummary> run_sim_service(const SimServiceRunOptions& o, const SimServiceCallbacks& cb) {
   const Clock& clock = MonotonicClock::instance();
-  auto world = SimWorld::create(o.world, clock);
-  if (!world) return tl::unexpected(world.error());
+  if (o.truth_from_fc && o.mavlink_url.empty()) {
+    return fail(ErrorCode::kInvalidArgument,
+                "--truth-from-fc needs --mavlink URL: the autopilot (SITL) whose pose is flown");
+  }
+  // The truth: the built-in trajectory, or the pose the external autopilot reports.
+  std::unique_ptr<SimWorld> world;
+  std::unique_ptr<FcTruthWorld> fc_world;
+  std::function<std::optional<sim::GroundTruth>(int64_t)> truth;
+  int64_t shift_ns = 0;
+  if (o.truth_from_fc) {
+    FcTruthOptions fo;
+    fo.sim = o.world.sim;
+    fo.rangefinder = o.world.rangefinder;
+    auto made = FcTruthWorld::create(fo, clock);
+    if (!made) return tl::unexpected(made.error());
+    fc_world = std::move(*made);
+    const FcPoseTracker* tracker = &fc_world->tracker();
+    truth = [tracker](int64_t t) { return tracker->truth_at(t); };
+  } else {
+    auto made = SimWorld::create(o.world, clock);
+    if (!made) return tl::unexpected(made.error());
+    world = std::move(*made);
+    const SimWorld* w = world.get();
+    truth = [w](int64_t t) { return std::optional<sim::GroundTruth>(w->truth_at(t)); };
+    shift_ns = s_to_ns(world->sim_options().timeshift_cam_imu_s);
+  }
   Config config = o.config;
   config.camera.width = o.world.sim.camera.width;
   config.camera.height = o.world.sim.camera.height;
@@ -231,7 +256,7 @@ Result<SimSummary> run_sim_service(const SimServiceRunOptions& o, const SimServi
   if (o.mavlink_url.empty()) {
     mavlink::SimFcOptions fo;
     fo.firmware = config.firmware;
-    auto r = SimFcRig::start(fo, **world, clock);
+    auto r = SimFcRig::start(fo, *world, clock);
     if (!r) return tl::unexpected(r.error());
     rig = std::move(*r);
     config.mavlink.url = rig->companion_url();
@@ -243,10 +268,9 @@ Result<SimSummary> run_sim_service(const SimServiceRunOptions& o, const SimServi
   config.data_dir = std::filesystem::absolute(data_dir).string();
 
   auto score = std::make_shared<OutputScore>();
-  const SimWorld* w = world->get();
   ServiceOptions so;
   so.config = config;
-  so.sources = (*world)->sources_factory();
+  so.sources = fc_world ? fc_world->sources_factory() : world->sources_factory();
   so.skip_profile_gate = true;  // the simulator is not a vehicle
   so.http_port = o.http_port;
   so.http_token = o.http_token;
@@ -254,8 +278,7 @@ Result<SimSummary> run_sim_service(const SimServiceRunOptions& o, const SimServi
   so.mirror_url = o.mirror_url;
   so.sd_notify = o.sd_notify;
   so.health_socket = o.health_socket;
-  const int64_t shift_ns = s_to_ns((*world)->sim_options().timeshift_cam_imu_s);
-  so.on_output = [score, w, shift_ns](const EstimatorOutput& out) {
+  so.on_output = [score, truth, shift_ns](const EstimatorOutput& out) {
     std::lock_guard lock(score->mutex);
     ++score->outputs;
     score->state = out.state;
@@ -268,7 +291,10 @@ Result<SimSummary> run_sim_service(const SimServiceRunOptions& o, const SimServi
     ++score->valid_flow_outputs;
     if (auto v = flow_velocity_frd_m_s(*out.flow)) {
       // Truth at the output's sample time on the IMU (truth) clock, as run_sim scores it.
-      const double err = (*v - truth_velocity_frd_of(w->truth_at(out.t_ns + shift_ns))).norm();
+      const auto t = truth(out.t_ns + shift_ns);
+      if (!t) return;
+      const double err = (*v - truth_velocity_frd_of(*t)).norm();
+      if (!std::isfinite(err)) return;  // no gyro for this window (NaN): nothing to score
       score->sq_err_sum += err * err;
       ++score->err_count;
       score->max_err = std::max(score->max_err, err);
@@ -282,8 +308,8 @@ Result<SimSummary> run_sim_service(const SimServiceRunOptions& o, const SimServi
                config.mavlink.url);
   }
   const int64_t t0 = clock.now_ns();
-  const int64_t start_ns = (*world)->sim_options().start_ns;
-  const int64_t end_ns = (*world)->end_ns();
+  const int64_t start_ns = world ? world->sim_options().start_ns : t0;
+  const int64_t end_ns = world ? world->end_ns() : t0 + s_to_ns(o.world.sim.duration_s);
   const auto period_ns = s_to_ns(o.status_interval_s);
   int64_t next_status_ns = t0 + period_ns;
   int64_t outputs_at_last = 0;

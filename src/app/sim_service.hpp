@@ -110,6 +110,9 @@ struct SimServiceRunOptions {
   double status_interval_s{1.0};   ///< how often the status callback runs [s]
   bool sd_notify{false};           ///< READY/WATCHDOG to systemd when NOTIFY_SOCKET is set
   std::filesystem::path health_socket;  ///< JSON-lines health stream ("" = off)
+  /// Autopilot in the loop: render along the pose the autopilot at mavlink_url reports (SITL)
+  /// instead of the built-in trajectory; the run lasts world.sim.duration_s.
+  bool truth_from_fc{false};
 };
 
 /// Callbacks of a simulator service run (on the caller's thread).

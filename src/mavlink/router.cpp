@@ -46,6 +46,11 @@ void Router::send_message(Component& c, const Message& msg) {
   if (!sink_(bytes)) ++stats_.sink_dropped;
 }
 
+void Router::send(const Message& msg) {
+  std::lock_guard lock(mutex_);
+  send_message(vio_.active && !flow_.active ? vio_ : flow_, msg);
+}
+
 void Router::note_state(Component& c, EstimatorState s, int64_t t_ns) {
   const bool bad = s == EstimatorState::kDegraded || s == EstimatorState::kFailed;
   if (!bad) {

@@ -79,6 +79,9 @@ class Router {
   Refusal publish(const EstimatorOutput& out, const RangeReading* companion_range, int64_t now_ns);
   /// Call often (≥ 2 Hz): heartbeats and TIMESYNC requests when due.
   void tick(int64_t now_ns);
+  /// Sends one message from the flow component (or the VIO one when only it is active), e.g. a
+  /// COMMAND_LONG asking the FC for a stream. Any thread.
+  void send(const Message& msg);
   /// Sends FLIGHT_TERMINATION heartbeats on every active component (service shutdown).
   void shutdown(int64_t now_ns);
   /// Link I/O thread: bytes from the FC.

@@ -1,5 +1,6 @@
 #include "mavlink/sim_fc.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 
@@ -169,6 +170,43 @@ void SimFc::step(int64_t now_ns) {
     }
     next_distance_ns_ = now_ns + period_ns(options_.distance_sensor_rate_hz);
   }
+  const double sim_state_hz = std::max(options_.sim_state_rate_hz, sim_state_rate_hz_);
+  if (sim_state_hz > 0.0 && now_ns >= next_sim_state_ns_) {
+    // The true state in NED / FRD (SITL's fields): attitude, body rates, NED velocity and the
+    // position as lat/lon/alt about home.
+    const Vec3& p = pose.position_frd_m;
+    const Vec3& v = pose.velocity_frd_m_s;
+    const double lat0 = options_.home_lat_degE7 * 1e-7 * M_PI / 180.0;
+    const Vec3 rate = d * truth->gyro_body_rad_s;
+    const Vec3 acc = d * truth->accel_body_m_s2;
+    SimState ss;
+    ss.q1 = static_cast<float>(pose.q_frd_body.w());
+    ss.q2 = static_cast<float>(pose.q_frd_body.x());
+    ss.q3 = static_cast<float>(pose.q_frd_body.y());
+    ss.q4 = static_cast<float>(pose.q_frd_body.z());
+    const Vec3 rpy = euler_zyx(pose.q_frd_body);
+    ss.roll_rad = static_cast<float>(rpy.x());
+    ss.pitch_rad = static_cast<float>(rpy.y());
+    ss.yaw_rad = static_cast<float>(rpy.z());
+    ss.xacc_m_s2 = static_cast<float>(acc.x());
+    ss.yacc_m_s2 = static_cast<float>(acc.y());
+    ss.zacc_m_s2 = static_cast<float>(acc.z());
+    ss.xgyro_rad_s = static_cast<float>(rate.x());
+    ss.ygyro_rad_s = static_cast<float>(rate.y());
+    ss.zgyro_rad_s = static_cast<float>(rate.z());
+    ss.lat_int_degE7 =
+        options_.home_lat_degE7 + sat<int32_t>(p.x() / kEarthRadiusM * 180.0 / M_PI * 1e7);
+    ss.lon_int_degE7 = options_.home_lon_degE7 +
+                       sat<int32_t>(p.y() / (kEarthRadiusM * std::cos(lat0)) * 180.0 / M_PI * 1e7);
+    ss.lat_deg = static_cast<float>(ss.lat_int_degE7 * 1e-7);
+    ss.lon_deg = static_cast<float>(ss.lon_int_degE7 * 1e-7);
+    ss.alt_m = static_cast<float>(options_.home_alt_mm / 1000.0 - p.z());
+    ss.vn_m_s = static_cast<float>(v.x());
+    ss.ve_m_s = static_cast<float>(v.y());
+    ss.vd_m_s = static_cast<float>(v.z());
+    send(ss);
+    next_sim_state_ns_ = now_ns + period_ns(sim_state_hz);
+  }
 }
 
 void SimFc::handle(const Frame& f, const Message& msg, int64_t now_ns) {
@@ -186,6 +224,21 @@ void SimFc::handle(const Frame& f, const Message& msg, int64_t now_ns) {
     pv.param_value = encode_param_value(it->second.first, pv.param_type, options_.firmware);
     pv.param_count = static_cast<uint16_t>(params_.size());
     send(pv);
+  } else if (const auto* cl = std::get_if<CommandLong>(&msg)) {
+    // MAV_CMD_SET_MESSAGE_INTERVAL (511): only SIM_STATE is on request here, as in SITL.
+    constexpr uint16_t kSetMessageInterval = 511;
+    if (cl->command != kSetMessageInterval) return;
+    CommandAck ack;
+    ack.command = cl->command;
+    ack.target_system = f.sysid;
+    ack.target_component = f.compid;
+    if (static_cast<uint32_t>(cl->param1) == SimState::kId) {
+      sim_state_rate_hz_ = cl->param2 > 0.0f ? 1e6 / static_cast<double>(cl->param2) : 0.0;
+      ack.result = MAV_RESULT_ACCEPTED;
+    } else {
+      ack.result = 3;  // MAV_RESULT_UNSUPPORTED
+    }
+    send(ack);
   } else if (const auto* ps = std::get_if<ParamSet>(&msg)) {
     const std::string name = param_name(ps->param_id);
     auto it = params_.find(name);

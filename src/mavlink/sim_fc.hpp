@@ -44,6 +44,9 @@ struct SimFcOptions {
   int32_t home_alt_mm{488000};        ///< origin MSL altitude
   /// The FC's own downward rangefinder streamed as DISTANCE_SENSOR (orientation 25); 0 = none.
   double distance_sensor_rate_hz{0.0};
+  /// SIM_STATE (the simulator's true state, as ArduPilot SITL sends it); 0 = only when asked by
+  /// MAV_CMD_SET_MESSAGE_INTERVAL, as SITL does.
+  double sim_state_rate_hz{0.0};
 };
 
 /// One message the simulated FC received.
@@ -108,6 +111,8 @@ class SimFc {
   int64_t next_attitude_ns_{0};
   int64_t next_position_ns_{0};
   int64_t next_distance_ns_{0};
+  int64_t next_sim_state_ns_{0};
+  double sim_state_rate_hz_{0.0};
   bool distance_sensor_on_{true};
   std::map<std::string, std::pair<double, uint8_t>> params_;
   std::vector<SimFcReceived> received_;

@@ -297,6 +297,21 @@ cv::Mat Simulator::render_clean(int64_t t_cam_ns) const {
   return out;
 }
 
+cv::Mat Simulator::render_pose(const Iso3& T_world_body, uint64_t noise_seed) const {
+  const Impl& m = *impl_;
+  cv::Mat acc;
+  m.renderer.render(T_world_body * m.opt.T_body_cam, acc);
+  if (m.opt.render.image_noise_std > 0.0) {
+    cv::RNG rng(stream_seed(m.opt.seed, kStreamImage + noise_seed));
+    cv::Mat noise(acc.size(), CV_32F);
+    rng.fill(noise, cv::RNG::NORMAL, 0.0, m.opt.render.image_noise_std);
+    acc += noise;
+  }
+  cv::Mat out;
+  acc.convertTo(out, CV_8U);
+  return out;
+}
+
 const CameraIntrinsics& Simulator::camera() const {
   return impl_->opt.camera;
 }

@@ -122,6 +122,9 @@ class Simulator {
   [[nodiscard]] Vec2 mean_true_flow(int64_t t_cam_from_ns, int64_t t_cam_to_ns) const;
   /// Noise-free render of the frame stamped t_cam_ns (CV_8U), for tests and tools.
   [[nodiscard]] cv::Mat render_clean(int64_t t_cam_ns) const;
+  /// What the camera sees from an externally given body pose (autopilot in the loop), with the
+  /// configured mount and image noise (seeded by `noise_seed`); CV_8U.
+  [[nodiscard]] cv::Mat render_pose(const Iso3& T_world_body, uint64_t noise_seed) const;
 
   /// Camera intrinsics.
   [[nodiscard]] const CameraIntrinsics& camera() const;

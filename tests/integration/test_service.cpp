@@ -470,5 +470,65 @@ TEST(ServiceOnSimulator, FcRelayedRangefinderScalesFlowAndItsSilenceFlipsToDegra
   std::filesystem::remove_all(dir);
 }
 
+TEST(ServiceOnSimulator, TruthFromFcRendersAlongTheAutopilotsReportedPose) {
+  // The "SITL": a simulated FC flying a figure-eight, which sends SIM_STATE only when asked.
+  SimWorldOptions wo;
+  wo.sim.trajectory = "figure8";
+  wo.sim.duration_s = 60.0;
+  wo.sim.speed_m_s = 0.8;
+  wo.sim.camera.width = 160;
+  wo.sim.camera.height = 120;
+  wo.sim.camera.fx = wo.sim.camera.fy = 100.0;
+  wo.sim.camera.cx = 79.5;
+  wo.sim.camera.cy = 59.5;
+  wo.sim.camera_fps = 20.0;
+  auto sitl_world = SimWorld::create(wo);
+  ASSERT_TRUE(sitl_world) << sitl_world.error().message;
+  mavlink::SimFcOptions fo;
+  fo.firmware = Firmware::kArduPilot;
+  fo.imu_rate_hz = 200.0;
+  auto sitl = SimFcRig::start(fo, **sitl_world);
+  ASSERT_TRUE(sitl) << sitl.error().message;
+
+  // vision-nav sim --truth-from-fc --mavlink <sitl>: renders along what the FC reports.
+  SimServiceRunOptions o;
+  o.world.sim = wo.sim;
+  o.world.sim.duration_s = 12.0;  // TIMESYNC needs ~5 s before the FC's RAW_IMU is usable
+  o.truth_from_fc = true;
+  o.mavlink_url = (*sitl)->companion_url();
+  o.http_port = 0;
+  o.data_dir = temp_dir();
+  o.config.mode = Mode::kOpticalFlow;
+  SimServiceCallbacks cb;
+  cb.status = [](const SimStatus& st) { std::printf("%s\n", format_status(st).c_str()); };
+  auto summary = run_sim_service(o, cb);
+  (*sitl)->stop();
+  if (summary) std::printf("%s\n", format_summary(*summary).c_str());
+  ASSERT_TRUE(summary) << summary.error().message;
+  std::printf("truth-from-fc: %lld valid flow outputs, velocity RMS %.4f m/s vs the FC's state\n",
+              static_cast<long long>(summary->valid_flow_outputs),
+              summary->velocity_rms_m_s.value_or(-1.0));
+  // It asked for SIM_STATE with MAV_CMD_SET_MESSAGE_INTERVAL, and flew on it.
+  bool asked = false;
+  for (const auto& [frame, cmd] : (*sitl)->fc().received_of<mavlink::CommandLong>()) {
+    asked = asked ||
+            (cmd.command == 511 && static_cast<uint32_t>(cmd.param1) == mavlink::SimState::kId);
+  }
+  EXPECT_TRUE(asked);
+  EXPECT_GT(summary->valid_flow_outputs, 40);
+  ASSERT_TRUE(summary->velocity_rms_m_s.has_value());
+  // Against the autopilot's own velocity (the figure-eight peaks at 0.8 m/s). Measured 0.10 m/s:
+  // the FC's RAW_IMU (1 mrad/s steps, TIMESYNC-mapped) and pose latency cost accuracy against
+  // the built-in trajectory's 0.008 m/s; a wrong axis or sign would give ~0.8 m/s.
+  EXPECT_LT(*summary->velocity_rms_m_s, 0.25);
+  // And the FC got the flow.
+  int flows = 0;
+  for (const auto& r : (*sitl)->fc().received()) {
+    flows += std::holds_alternative<mavlink::OpticalFlow>(r.msg) ? 1 : 0;
+  }
+  EXPECT_GT(flows, 20);
+  std::filesystem::remove_all(o.data_dir);
+}
+
 }  // namespace
 }  // namespace vn::app
