@@ -6,6 +6,7 @@ add_executable(vision-nav
   cmd_calibrate.cpp
   cmd_detect.cpp
   cmd_replay.cpp
+  cmd_record.cpp
   cmd_run.cpp
   cmd_serve_sim.cpp
 )

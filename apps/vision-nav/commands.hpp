@@ -21,5 +21,6 @@ Command add_fc_setup(CLI::App& root);
 Command add_calibrate(CLI::App& root);
 Command add_detect(CLI::App& root);
 Command add_replay(CLI::App& root);
+Command add_record(CLI::App& root);
 
 }  // namespace vn::cli

@@ -12,7 +12,7 @@ int main(int argc, char** argv) {
   const std::vector<vn::cli::Command> commands{
       vn::cli::add_check_config(app), vn::cli::add_sim(app),      vn::cli::add_run(app),
       vn::cli::add_serve_sim(app),    vn::cli::add_fc_setup(app), vn::cli::add_calibrate(app),
-      vn::cli::add_detect(app),       vn::cli::add_replay(app),
+      vn::cli::add_detect(app),       vn::cli::add_replay(app),   vn::cli::add_record(app),
   };
   CLI11_PARSE(app, argc, argv);
   for (const auto& c : commands) {

@@ -195,6 +195,7 @@ std::string json_text(const RecordSummary& s) {
   j["telemetryRxStamped"] = st.telemetry.rx_stamped;
   j["telemetryOutOfOrder"] = st.telemetry.out_of_order;
   j["truthSamples"] = st.truth_samples;
+  j["skippedBeforeStart"] = st.skipped_before_start;
   j["samplesWritten"] = st.recorder.samples_written;
   j["samplesDropped"] = st.recorder.samples_dropped;
   j["writeErrors"] = st.recorder.write_errors;
@@ -250,7 +251,7 @@ Result<RecordSummary> run_record(RecordOptions options, RecordInputs inputs,
   std::atomic<uint64_t> imu_samples{0};
   std::atomic<uint64_t> telemetry_rows_out{0};
   hal::FixedFcClockMap fc_clock;
-  std::unique_ptr<imu::MavlinkRawImuSource> fc_imu;
+  std::unique_ptr<imu::ImuSource> fc_imu;
   std::unique_ptr<mavlink::Link> link;
   std::unique_ptr<mavlink::Router> router;
   if (!inputs.mavlink_url.empty()) {
@@ -290,22 +291,46 @@ Result<RecordSummary> run_record(RecordOptions options, RecordInputs inputs,
     subscribe(mavlink::GpsRawInt{});
     subscribe(mavlink::EkfStatusReport{});
     subscribe(mavlink::Heartbeat{});
-    if (!inputs.sources.imu_pull) {
-      fc_imu = std::make_unique<imu::MavlinkRawImuSource>(fc_clock);
-      fc_imu->set_sink([&](const ImuSample& s) {
+    if (!inputs.sources.imu_pull && !inputs.sources.imu) {
+      // The FC's IMU, stamped with its own clock (samples wait for TIMESYNC).
+      auto sink = [&](const ImuSample& s) {
         if (rec.add_imu(s)) ++imu_samples;
-      });
-      router->subscribe<mavlink::RawImu>([&](const mavlink::RawImu& m, const mavlink::RxMeta&) {
-        ++fc_messages;
-        fc_imu->on_message(m);
-      });
+      };
+      if (inputs.sources.fc_imu_message == ImuSourceKind::kMavlinkScaledImu2) {
+        auto src = std::make_unique<imu::MavlinkScaledImu2Source>(fc_clock);
+        src->set_sink(sink);
+        router->subscribe<mavlink::ScaledImu2>(
+            [&fc_messages, p = src.get()](const mavlink::ScaledImu2& m, const mavlink::RxMeta&) {
+              ++fc_messages;
+              p->on_message(m);
+            });
+        fc_imu = std::move(src);
+      } else {
+        auto src = std::make_unique<imu::MavlinkRawImuSource>(fc_clock);
+        src->set_sink(sink);
+        router->subscribe<mavlink::RawImu>(
+            [&fc_messages, p = src.get()](const mavlink::RawImu& m, const mavlink::RxMeta&) {
+              ++fc_messages;
+              p->on_message(m);
+            });
+        fc_imu = std::move(src);
+      }
     }
     link->set_receive_handler(
         [&](std::span<const uint8_t> b) { router->on_bytes(b, clock.now_ns()); });
     link->start();
-  } else if (!inputs.sources.imu_pull) {
+  } else if (!inputs.sources.imu_pull && !inputs.sources.imu) {
     summary.warnings.push_back("no FC link and no IMU: imu0 is empty");
   }
+  // A companion-side IMU (BMI088) with its own thread.
+  imu::ImuSource* own_imu = inputs.sources.imu.get();
+  if (own_imu != nullptr) {
+    own_imu->set_sink([&](const ImuSample& s) {
+      if (rec.add_imu(s)) ++imu_samples;
+    });
+    own_imu->start();
+  }
+  for (const auto& p : inputs.sources.problems) summary.warnings.push_back(p);
   rangefinder::RangeSensor* range = inputs.sources.rangefinder.get();
   if (range != nullptr) range->start();
 
@@ -317,9 +342,18 @@ Result<RecordSummary> run_record(RecordOptions options, RecordInputs inputs,
   std::atomic<uint64_t> camera_dropped{0};  // copied on the capture thread (sources are not
                                             // thread-safe)
   std::optional<Error> capture_error;       // written by the capture thread before camera_done
+  // Data stamped before this instant is not part of the recording (a paced simulator delivers
+  // its backlog at once; a driver queue may hold frames from before we asked).
+  const int64_t t_start = clock.now_ns();
+  const int64_t keep_from_ns = options.skip_before_start ? t_start : INT64_MIN;
+  std::atomic<uint64_t> skipped{0};
   auto pull_imu = [&](int64_t t_ns) {
     if (!inputs.sources.imu_pull) return;
     for (const ImuSample& s : inputs.sources.imu_pull(t_ns)) {
+      if (s.t_sample_ns < keep_from_ns) {
+        ++skipped;
+        continue;
+      }
       if (rec.add_imu(s)) ++imu_samples;
       if (inputs.truth) {
         if (auto g = inputs.truth(s.t_sample_ns); g && rec.add_groundtruth(*g)) ++truth_samples;
@@ -333,7 +367,9 @@ Result<RecordSummary> run_record(RecordOptions options, RecordInputs inputs,
         capture_error = f.error();
         break;
       }
-      if (f->has_value()) {
+      if (f->has_value() && (*f)->t_exposure_ns < keep_from_ns) {
+        ++skipped;
+      } else if (f->has_value()) {
         ++frames_captured;
         (void)rec.add_frame(**f);  // refused = counted by the recorder; capture goes on
         camera_dropped = camera.stats().dropped;
@@ -346,7 +382,6 @@ Result<RecordSummary> run_record(RecordOptions options, RecordInputs inputs,
   });
 
   // ---- main loop: rangefinder poll, router tick, telemetry release, progress, stop ----
-  const int64_t t_start = clock.now_ns();
   const int64_t progress_ns = s_to_ns(options.progress_interval_s);
   int64_t next_progress = t_start + progress_ns;
   int64_t last_range_t = -1;
@@ -366,7 +401,11 @@ Result<RecordSummary> run_record(RecordOptions options, RecordInputs inputs,
       out = stamper.release(now, fc_offset(), final);
     }
     for (const auto& t : out) {
-      if (rec.add_telemetry(t)) ++telemetry_rows_out;
+      if (t.t_ns < keep_from_ns) {
+        ++skipped;
+      } else if (rec.add_telemetry(t)) {
+        ++telemetry_rows_out;
+      }
     }
   };
   auto snapshot = [&](int64_t now) {
@@ -379,6 +418,7 @@ Result<RecordSummary> run_record(RecordOptions options, RecordInputs inputs,
     s.range_missed = range_missed;
     s.telemetry_rows = telemetry_rows_out;
     s.truth_samples = truth_samples;
+    s.skipped_before_start = skipped;
     s.fc_messages = fc_messages;
     s.fc_time_synced = fc_offset().has_value();
     {
@@ -408,7 +448,11 @@ Result<RecordSummary> run_record(RecordOptions options, RecordInputs inputs,
     if (range != nullptr) {
       const auto st = range->latest(now);
       if (st.reading && st.reading->t_sample_ns != last_range_t) {
-        if (rec.add_range(*st.reading)) ++range_readings;
+        if (st.reading->t_sample_ns < keep_from_ns) {
+          ++skipped;
+        } else if (rec.add_range(*st.reading)) {
+          ++range_readings;
+        }
         if (last_range_t >= 0 && st.reading_count > last_range_count + 1) {
           range_missed += st.reading_count - last_range_count - 1;
         }
@@ -432,6 +476,7 @@ Result<RecordSummary> run_record(RecordOptions options, RecordInputs inputs,
   stop_capture = true;
   capture_thread.join();
   if (range != nullptr) range->stop();
+  if (own_imu != nullptr) own_imu->stop();
   if (link) link->stop();
   const int64_t t_end = clock.now_ns();
   if (router) flush_telemetry(t_end, true);
@@ -491,6 +536,10 @@ std::string format_record_summary(const RecordSummary& r) {
       s.fc_messages, s.telemetry.rx_stamped, s.telemetry.out_of_order,
       s.fc_time_synced ? "converged" : "not converged", s.recorder.samples_written,
       s.recorder.samples_dropped, s.recorder.write_errors);
+  if (s.skipped_before_start > 0) {
+    out += fmt::format("\n  left out:  {} items stamped before the recording started",
+                       s.skipped_before_start);
+  }
   for (const auto& w : r.warnings) out += "\n  warning:   " + w;
   return out;
 }

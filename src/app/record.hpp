@@ -87,6 +87,9 @@ struct RecordOptions {
   int64_t poll_period_ns{2 * kNsPerMs};          ///< rangefinder poll and router tick period
   TelemetryStamperOptions telemetry;             ///< reorder window
   int64_t timesync_interval_ns{200 * kNsPerMs};  ///< TIMESYNC rate: converged within ~1 s
+  /// Leave out anything stamped before the recording started (live sources on the local clock;
+  /// off for sources with another time base, e.g. a dataset being re-recorded).
+  bool skip_before_start{false};
 };
 
 /// What runs into the recorder.
@@ -101,19 +104,20 @@ struct RecordInputs {
 
 /// Counters of a recording; also the progress report.
 struct RecordStats {
-  double t_s{0.0};                  ///< recording time so far [s]
-  uint64_t frames_captured{0};      ///< frames the camera delivered to us
-  uint64_t camera_dropped{0};       ///< frames the camera missed (driver sequence gaps)
-  uint64_t imu_samples{0};          ///< IMU samples handed to the recorder
-  uint64_t range_readings{0};       ///< rangefinder readings handed to the recorder
-  uint64_t range_missed{0};         ///< readings the sensor made that the poll never saw
-  uint64_t telemetry_rows{0};       ///< telemetry rows handed to the recorder
-  uint64_t telemetry_held{0};       ///< rows waiting for TIMESYNC or the reorder window
-  uint64_t truth_samples{0};        ///< ground-truth states handed to the recorder
-  uint64_t fc_messages{0};          ///< messages from the FC's system
-  bool fc_time_synced{false};       ///< TIMESYNC converged
-  TelemetryStamperStats telemetry;  ///< stamping counters
-  capture::RecorderStats recorder;  ///< written / dropped (queue full) / queued / write errors
+  double t_s{0.0};                   ///< recording time so far [s]
+  uint64_t frames_captured{0};       ///< frames the camera delivered to us
+  uint64_t camera_dropped{0};        ///< frames the camera missed (driver sequence gaps)
+  uint64_t imu_samples{0};           ///< IMU samples handed to the recorder
+  uint64_t range_readings{0};        ///< rangefinder readings handed to the recorder
+  uint64_t range_missed{0};          ///< readings the sensor made that the poll never saw
+  uint64_t telemetry_rows{0};        ///< telemetry rows handed to the recorder
+  uint64_t telemetry_held{0};        ///< rows waiting for TIMESYNC or the reorder window
+  uint64_t truth_samples{0};         ///< ground-truth states handed to the recorder
+  uint64_t skipped_before_start{0};  ///< items stamped before the start (skip_before_start)
+  uint64_t fc_messages{0};           ///< messages from the FC's system
+  bool fc_time_synced{false};        ///< TIMESYNC converged
+  TelemetryStamperStats telemetry;   ///< stamping counters
+  capture::RecorderStats recorder;   ///< written / dropped (queue full) / queued / write errors
 };
 
 /// The outcome of a recording.

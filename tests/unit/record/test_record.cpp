@@ -237,6 +237,33 @@ TEST(Record, CameraErrorEndsTheRecordingWithTheErrorAfterFlushing) {
   fs::remove_all(o.recorder.dir);
 }
 
+TEST(Record, SkipBeforeStartLeavesOutTheBacklogWithoutCountingItAsDrops) {
+  // The recording starts at frame 10's stamp; a paced source hands out the 10 older frames (and
+  // their IMU) at once, as the simulator does when it was built before the recording began.
+  const FakeClock clock(kT0 + 10 * kFramePeriod);
+  auto cam = std::make_unique<ScriptedCamera>(20);
+  ScriptedCamera* cam_ptr = cam.get();
+  RecordOptions o;
+  o.recorder.dir = fresh_dir("skip");
+  o.recorder.image_format = capture::RecordImageFormat::kPgm;
+  o.recorder.frame_queue = 64;
+  o.skip_before_start = true;
+  RecordInputs in;
+  in.sources.camera = std::move(cam);
+  in.sources.imu_pull = imu_pull_for(cam_ptr);
+  auto r = run_record(o, std::move(in), {}, {}, clock);
+  ASSERT_TRUE(r) << r.error().describe();
+  EXPECT_EQ(r->stats.frames_captured, 10u);
+  EXPECT_EQ(r->stats.recorder.frames_written, 10u);
+  EXPECT_EQ(r->stats.recorder.frames_dropped, 0u);
+  EXPECT_EQ(r->stats.imu_samples, 100u);
+  EXPECT_EQ(r->stats.skipped_before_start, 10u + 100u);
+  capture::DatasetSource src(capture::DatasetSourceOptions{o.recorder.dir});
+  ASSERT_TRUE(src.open());
+  EXPECT_EQ(src.info().t_first_ns, kT0 + 10 * kFramePeriod);  // nothing older on disk
+  fs::remove_all(o.recorder.dir);
+}
+
 TEST(Record, BadOptionsAreRefusedBeforeAnythingStarts) {
   RecordOptions o;
   o.recorder.dir = fresh_dir("bad");
