@@ -140,6 +140,42 @@ TEST(Convert, MjpegColour422DecodesToExactlyTheLumaPlane) {
   EXPECT_EQ(cv::countNonZero(*gray != y_plane), 0);
 }
 
+TEST(Convert, KnownYuyvBytesGiveKnownGray) {
+  // A hand-written 4x2 YUYV frame (Y0 U Y1 V per pixel pair, 2 bytes of row padding): the
+  // answer is written out, not computed by the same formula as the input.
+  const std::vector<uint8_t> buf{
+      10, 128, 20, 64, 30, 200, 40, 1, 0xEE, 0xEE,  // row 0 + padding
+      50, 7,   60, 9,  70, 255, 80, 0, 0xEE, 0xEE,  // row 1 + padding
+  };
+  auto out = yuyv_to_gray(buf, 4, 2, 10);
+  ASSERT_TRUE(out) << out.error().describe();
+  const uint8_t expected[2][4] = {{10, 20, 30, 40}, {50, 60, 70, 80}};
+  for (int y = 0; y < 2; ++y) {
+    for (int x = 0; x < 4; ++x) EXPECT_EQ(out->at<uint8_t>(y, x), expected[y][x]) << x << "," << y;
+  }
+}
+
+TEST(Convert, KnownFlatBlockJpegDecodesExactly) {
+  // Four flat 8x8 blocks at quality 100 carry only DC terms with a quantiser of 1, so the
+  // decoder must give the block values back exactly: a known answer for the MJPEG path.
+  const uint8_t levels[2][2] = {{0, 77}, {200, 255}};
+  cv::Mat src(16, 16, CV_8UC1);
+  for (int y = 0; y < 16; ++y) {
+    for (int x = 0; x < 16; ++x) src.at<uint8_t>(y, x) = levels[y / 8][x / 8];
+  }
+  const auto jpeg = compress(src, TJPF_GRAY, TJSAMP_GRAY, 100);
+  JpegGrayDecoder dec;
+  auto out = dec.decode(jpeg, 16, 16);
+  ASSERT_TRUE(out) << out.error().describe();
+  for (int by = 0; by < 2; ++by) {
+    for (int bx = 0; bx < 2; ++bx) {
+      EXPECT_EQ(out->at<uint8_t>(by * 8, bx * 8), levels[by][bx]);
+      EXPECT_EQ(out->at<uint8_t>(by * 8 + 7, bx * 8 + 7), levels[by][bx]);
+    }
+  }
+  EXPECT_EQ(cv::countNonZero(*out != src), 0);
+}
+
 TEST(Convert, MjpegRejectsTruncatedWrongSizeAndGarbage) {
   const cv::Mat src = smooth(64, 48);
   const auto jpeg = compress(src, TJPF_GRAY, TJSAMP_GRAY, 90);
