@@ -31,18 +31,6 @@ struct FcSetupCli {
   double timeout_s{1.0};
 };
 
-Result<mavlink::Firmware> to_mavlink_firmware(vn::Firmware fw) {
-  switch (fw) {
-    case vn::Firmware::kArdupilot:
-      return mavlink::Firmware::kArduPilot;
-    case vn::Firmware::kPx4:
-      return mavlink::Firmware::kPx4;
-    case vn::Firmware::kInav:
-      return mavlink::Firmware::kInav;
-  }
-  return fail(ErrorCode::kInvalidArgument, "unknown firmware");
-}
-
 int run(const FcSetupCli& cli) {
   Config config;
   if (!cli.config_path.empty()) {
@@ -64,14 +52,12 @@ int run(const FcSetupCli& cli) {
     config.mode = *m;
   }
   if (!cli.firmware.empty()) {
-    auto parsed = parse_config(
-        fmt::format("firmware: {{type: {}}}\nmode: {}\nrangefinder: {{topology: {}}}\n",
-                    cli.firmware, to_string(config.mode), to_string(config.rangefinder.topology)));
-    if (!parsed) {
-      std::cerr << "vision-nav fc-setup: --firmware: " << parsed.error().message << "\n";
+    auto fw = parse_firmware(cli.firmware);
+    if (!fw) {
+      std::cerr << "vision-nav fc-setup: --firmware: " << fw.error().message << "\n";
       return 1;
     }
-    config.firmware = parsed->firmware;
+    config.firmware = *fw;
   }
   if (auto issues = validate(config); !issues.empty()) {
     for (const auto& i : issues)
@@ -79,9 +65,8 @@ int run(const FcSetupCli& cli) {
     return 1;
   }
 
-  auto fw = to_mavlink_firmware(config.firmware);
   mavlink::FcSetupOptions so;
-  so.firmware = *fw;
+  so.firmware = config.firmware;
   so.mode = std::string(to_string(config.mode));
   so.companion_rangefinder = !cli.no_companion_rangefinder &&
                              (config.rangefinder.topology == RangefinderTopology::kCompanion ||
@@ -115,7 +100,7 @@ int run(const FcSetupCli& cli) {
   mavlink::Router router(ro, [&](std::span<const uint8_t> b) { return (*link)->send(b); });
   uint8_t seq = 0;
   mavlink::ParamClient client(
-      {.firmware = *fw,
+      {.firmware = config.firmware,
        .target_system = static_cast<uint8_t>(config.mavlink.fc_system_id),
        .target_component = static_cast<uint8_t>(config.mavlink.fc_component_id),
        .timeout_ns = s_to_ns(cli.timeout_s)},
@@ -141,8 +126,8 @@ int run(const FcSetupCli& cli) {
   if (!plan->changes.empty() && plan->missing.size() == plan->changes.size()) {
     stop_link();
     std::cerr << fmt::format(
-        "vision-nav fc-setup: the autopilot answered none of {} parameter reads within {} s each over {}; check "
-        "the link URL, that the FC is powered and that it is {}\n",
+        "vision-nav fc-setup: the autopilot answered none of {} parameter reads within {} s each "
+        "over {}; check the link URL, that the FC is powered and that it is {}\n",
         plan->changes.size(), cli.timeout_s, config.mavlink.url, to_string(config.firmware));
     return 1;
   }
