@@ -38,7 +38,7 @@ struct GyroBiasOptions {
   bool enabled{true};                 ///< false: the bias stays zero
   double max_bias_rad_s{0.035};       ///< bound per axis (2°/s: above a calibrated MEMS offset)
   double prior_bias_std_rad_s{0.01};  ///< initial uncertainty of the horizontal bias
-  double apply_std_rad_s{0.006};  ///< horizontal bias used once its std is below this (prior/2.5)
+  double apply_std_rad_s{0.006};      ///< horizontal bias applied once its std is below this
   double accel_noise{0.03};  ///< specific-force noise + model error (vibration, drag) [m/s²/√Hz]
   double tilt_noise{0.002};  ///< gyro angle random walk + model error [rad/√s]
   double bias_walk{5e-5};    ///< bias random walk [rad/s/√s] (temperature drift)

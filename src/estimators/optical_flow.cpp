@@ -314,8 +314,13 @@ void FlowEstimatorBase::accumulate(const PendingFrame& f,
       }
       // Only the rotation about the optical axis is free of translation: the sync meter
       // compares that with the gyro along the same axis.
-      sync_meter_.add_axis_rotation(f.t0_cam_ns, f.t1_cam_ns, R_body_cam_.col(2),
-                                    -f.m.rotation_rad);
+      // Rotation about the other axes over a tilted view leaks into the homography's rotation
+      // at the principal point (aggressive flight read 10–35 ms off): only near-pure turns.
+      const Vec3 axis = R_body_cam_.col(2);
+      const Vec3 rate = gyro->delta_angle_rad / dt_s;
+      if ((rate - rate.dot(axis) * axis).norm() < options_.sync_max_cross_rate_rad_s) {
+        sync_meter_.add_axis_rotation(f.t0_cam_ns, f.t1_cam_ns, axis, -f.m.rotation_rad);
+      }
     }
   } else {
     w.gyro_ok = false;

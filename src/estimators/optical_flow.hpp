@@ -42,8 +42,9 @@ struct OpticalFlowOptions {
   imu::SyncQualityOptions sync;     ///< camera-IMU sync meter (image vs gyro rotation)
   /// The sync meter is evaluated this often (it costs a few ms; the offset changes slowly).
   int64_t sync_measure_period_ns{2'000'000'000};
-  int64_t imu_history_ns{5'000'000'000};  ///< IMU kept for the sync meter's observations
-  double output_rate_hz{20.0};            ///< config output_rate_hz: target rate of outputs [Hz]
+  int64_t imu_history_ns{5'000'000'000};   ///< IMU kept for the sync meter's observations
+  double sync_max_cross_rate_rad_s{0.15};  ///< sync meter skips frames rotating faster off-axis
+  double output_rate_hz{20.0};             ///< config output_rate_hz: target rate of outputs [Hz]
   /// Shortest output window [ns]: ArduPilot's EKF3 drops flow samples closer than 50 ms
   /// (sensorIntervalMin_ms); from_params() sets 0 for PX4/iNav, which accumulate any rate.
   int64_t min_output_spacing_ns{50'000'000};

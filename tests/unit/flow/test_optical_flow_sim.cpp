@@ -244,3 +244,25 @@ TEST(OpticalFlowOnSim, SyncOffsetStaysEmptyWithoutRotationExcitation) {
 
 }  // namespace
 }  // namespace vn::estimators
+
+namespace vn::estimators {
+namespace {
+
+TEST(OpticalFlowOnSim, SyncOffsetIsNotGuessedFromAggressiveManoeuvres) {
+  // Large roll/pitch rates over a tilted view bias the image's rotation about its axis; those
+  // frames are left out, so the value is empty or right (20 ms), never a false red.
+  sim::SimOptions o = small("aggressive", 1.5, 1.5, 8.0);
+  o.timeshift_cam_imu_s = -0.030;
+  o.yaw_rate_rad_s = 1.0;
+  const auto samples =
+      run(o, [](EstimatorParams& p) { p.camera.timeshift_cam_imu_s = -0.010; }).samples;
+  ASSERT_GT(samples.size(), 100u);
+  for (const auto& s : samples) {
+    if (s.out.sync_offset_ms) {
+      EXPECT_NEAR(*s.out.sync_offset_ms, 20.0, 5.0);
+    }
+  }
+}
+
+}  // namespace
+}  // namespace vn::estimators
