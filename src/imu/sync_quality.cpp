@@ -128,19 +128,20 @@ std::optional<SyncQuality> SyncQualityMeter::measure(const TimeAligner& aligner,
     return cost(ms);
   };
   std::vector<double> costs(static_cast<size_t>(2 * fine + 1));
+  const auto at = [&costs](int i) -> double& { return costs[static_cast<size_t>(i)]; };
   int best = 0;
   for (int k = -fine; k <= fine; ++k) {
-    costs[static_cast<size_t>(k + fine)] = fine_cost(k);
-    if (costs[static_cast<size_t>(k + fine)] < costs[static_cast<size_t>(best + fine)]) best = k;
+    at(k + fine) = fine_cost(k);
+    if (at(k + fine) < at(best + fine)) best = k;
   }
   double best_ms = coarse_best_ms + best * options_.step_ms;
   const bool at_limit = std::abs(best_ms) >= options_.search_ms - 1e-9;
   double std_ms = 0.0;
   if (!at_limit && best > -fine && best < fine) {
     // Parabola through the best grid point and its neighbours for sub-step resolution.
-    const double c0 = costs[static_cast<size_t>(best + fine - 1)];
-    const double c1 = costs[static_cast<size_t>(best + fine)];
-    const double c2 = costs[static_cast<size_t>(best + fine + 1)];
+    const double c0 = at(best + fine - 1);
+    const double c1 = at(best + fine);
+    const double c2 = at(best + fine + 1);
     const double denom = c0 - 2.0 * c1 + c2;
     if (denom > 0.0) best_ms += 0.5 * (c0 - c2) / denom * options_.step_ms;
     // cost(Δ) ≈ σ² + a·Δ² with a = mean squared rate slope: var(Δ̂) = σ² / (n·a).
