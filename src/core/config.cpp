@@ -331,6 +331,7 @@ void validate_camera(std::vector<ConfigIssue>& issues, const std::string& path,
 const std::vector<Mode>& all_modes() {
   static const std::vector<Mode> modes = [] {
     std::vector<Mode> m;
+    m.reserve(kModeNames.size());
     for (const auto& n : kModeNames) m.push_back(n.value);
     return m;
   }();
