@@ -163,7 +163,7 @@ TEST(Router, HeartbeatsAt1HzWithStatusFromHealthAndTermination) {
   router.publish(flow_at(t + 900 * kMs, EstimatorState::kConverged), nullptr, t + 900 * kMs);
   router.tick(t + 1000 * kMs);    // active
   for (int i = 0; i < 30; ++i) {  // degraded for 3 s, outputs every 100 ms
-    const int64_t ti = t + 1100 * kMs + i * 100 * kMs;
+    const int64_t ti = t + 1100 * kMs + static_cast<int64_t>(i) * 100 * kMs;
     router.publish(flow_at(ti, EstimatorState::kDegraded), nullptr, ti);
     router.tick(ti);
   }
@@ -319,7 +319,7 @@ TEST(Router, InavSendsMspFramesAndNoMavlink) {
 // PX4's side of TIMESYNC, as in PX4 src/lib/timesync/Timesync.cpp: from a reply to its own
 // request, offset = (ts1 + now)/2 − tc1 (PX4 − remote, µs); sync_stamp(t) = t + offset.
 struct Px4TimesyncModel {
-  int64_t px4_minus_local_ns;  // PX4's hrt clock = our monotonic clock + this
+  int64_t px4_minus_local_ns{0};  // PX4's hrt clock = our monotonic clock + this
   double offset_us{0};
   uint64_t sync_stamp(uint64_t remote_us) const {
     return static_cast<uint64_t>(static_cast<double>(remote_us) + offset_us);
