@@ -631,8 +631,13 @@ void Service::Impl::health_loop() {
       }
       auto j = health_json();
       self.bus_.publish(Event{Topic::kHealth, j, now});
-      if (health_socket) health_socket->publish(j.dump());
-      if (auto w = write_file_atomic(data_dir / opt.state_file, j.dump(2) + "\n"); !w) {
+      // Strings from devices and files may be invalid UTF-8: dump() would throw on this thread
+      // and end the service, so bad bytes become U+FFFD.
+      constexpr auto kReplace = nlohmann::json::error_handler_t::replace;
+      if (health_socket) health_socket->publish(j.dump(-1, ' ', false, kReplace));
+      if (auto w =
+              write_file_atomic(data_dir / opt.state_file, j.dump(2, ' ', false, kReplace) + "\n");
+          !w) {
         bus_log("warn", w.error().message);
       }
     }

@@ -49,12 +49,12 @@ std::optional<double> SimFc::param(const std::string& name) const {
 
 std::vector<SimFcReceived> SimFc::received() const {
   std::lock_guard<std::mutex> lock(mutex_);
-  return received_;
+  return {received_.begin(), received_.end()};
 }
 
 std::vector<msp::Frame> SimFc::received_msp() const {
   std::lock_guard<std::mutex> lock(mutex_);
-  return msp_received_;
+  return {msp_received_.begin(), msp_received_.end()};
 }
 
 void SimFc::step(int64_t now_ns) {
@@ -211,6 +211,7 @@ void SimFc::step(int64_t now_ns) {
 
 void SimFc::handle(const Frame& f, const Message& msg, int64_t now_ns) {
   received_.push_back(SimFcReceived{now_ns, f, msg});
+  while (received_.size() > options_.max_received) received_.pop_front();
   if (const auto* ts = std::get_if<Timesync>(&msg)) {
     // Answer with the FC's own clock: the companion must recover clock_offset_ns.
     if (auto ans = ClockAlign::answer(*ts, fc_time_ns(now_ns))) send(*ans);
@@ -256,7 +257,10 @@ void SimFc::handle(const Frame& f, const Message& msg, int64_t now_ns) {
 void SimFc::on_bytes(std::span<const uint8_t> bytes, int64_t now_ns) {
   std::lock_guard<std::mutex> lock(mutex_);
   if (options_.firmware == Firmware::kInav) {
-    msp_parser_.feed(bytes, [&](const msp::Frame& f) { msp_received_.push_back(f); });
+    msp_parser_.feed(bytes, [&](const msp::Frame& f) {
+      msp_received_.push_back(f);
+      while (msp_received_.size() > options_.max_received) msp_received_.pop_front();
+    });
     return;
   }
   parser_.feed(bytes, [&](const Frame& f) {

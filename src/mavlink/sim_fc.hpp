@@ -5,6 +5,7 @@
 // answers TIMESYNC and parameter requests, and records every message it receives.
 
 #include <cstdint>
+#include <deque>
 #include <functional>
 #include <map>
 #include <mutex>
@@ -47,6 +48,7 @@ struct SimFcOptions {
   /// SIM_STATE (the simulator's true state, as ArduPilot SITL sends it); 0 = only when asked by
   /// MAV_CMD_SET_MESSAGE_INTERVAL, as SITL does.
   double sim_state_rate_hz{0.0};
+  size_t max_received{20000};  ///< messages kept for received() (oldest dropped; soak runs)
 };
 
 /// One message the simulated FC received.
@@ -115,8 +117,8 @@ class SimFc {
   double sim_state_rate_hz_{0.0};
   bool distance_sensor_on_{true};
   std::map<std::string, std::pair<double, uint8_t>> params_;
-  std::vector<SimFcReceived> received_;
-  std::vector<msp::Frame> msp_received_;
+  std::deque<SimFcReceived> received_;  // bounded by max_received: a long run must not grow
+  std::deque<msp::Frame> msp_received_;
 };
 
 }  // namespace vn::mavlink
