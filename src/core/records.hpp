@@ -80,13 +80,14 @@ struct FlowOutput {
   double flow_dy_px{0.0};             ///< [px]
 };
 
-/// VIO half of an estimator output (world frame gravity-aligned z up, body FLU).
+/// VIO half of an estimator output. World: gravity-aligned, z up, x = the estimator's reference
+/// heading (north when the engine's world is ENU); body FLU. The MAVLink edge turns both to FRD.
 struct VioOutput {
   Vec3 position_m{Vec3::Zero()};                ///< p_world_body [m]
   Quat orientation{Quat::Identity()};           ///< q_world_body
   Vec3 velocity_m_s{Vec3::Zero()};              ///< v in world [m/s]
   Mat6 pose_covariance{Mat6::Identity()};       ///< [x y z roll pitch yaw]
-  Eigen::Matrix3d velocity_covariance{Eigen::Matrix3d::Identity()};  ///< [m^2/s^2]
+  Eigen::Matrix3d velocity_covariance{Eigen::Matrix3d::Identity()};  ///< world [m^2/s^2], NaN = unknown
   int feature_count{0};                         ///< features used this update
   int reset_counter{0};                         ///< bumps on every estimator reset
 };

@@ -4,7 +4,9 @@
 
 #include <memory>
 #include <optional>
+#include <string>
 #include <string_view>
+#include <vector>
 
 #include "core/camera.hpp"
 #include "core/config.hpp"
@@ -15,9 +17,15 @@ namespace vn::estimators {
 
 /// What an estimator is built from: the validated config and the loaded camera calibration(s).
 struct EstimatorParams {
-  Config config;                      ///< the effective config
-  CameraCalibration camera;           ///< primary camera (placeholder until calibrated)
+  Config config;             ///< the effective config
+  CameraCalibration camera;  ///< primary camera (placeholder until calibrated)
   std::optional<CameraCalibration> secondary_camera;  ///< hybrid's second camera
+};
+
+/// Something an estimator wants the operator to see (an engine restart, a refused config).
+struct EstimatorEvent {
+  std::string level;  ///< "info" | "warn" | "error"
+  std::string text;   ///< what happened
 };
 
 /// Base of every estimator. Inputs arrive in time order per stream; frames drive outputs.
@@ -42,6 +50,8 @@ class Estimator {
   [[nodiscard]] virtual EstimatorState state() const = 0;
   /// Drops all history and starts from init (bumps the reset counter where there is one).
   virtual void reset() = 0;
+  /// Events since the last call (the service logs them and shows them in the snapshot).
+  virtual std::vector<EstimatorEvent> drain_events() { return {}; }
 };
 
 }  // namespace vn::estimators

@@ -92,13 +92,14 @@ void pack_body(Packer& pk, const FrameReady& m) {
   pack_kv_u(pk, "format", static_cast<uint32_t>(m.format));
 }
 void pack_body(Packer& pk, const Pose& m) {
-  pk.pack_map(9);
+  pk.pack_map(m.velocity_covariance ? 10 : 9);
   pack_kv_s(pk, "type", "pose");
   pack_kv_i(pk, "ts_us", m.ts_us);
   pack_doubles(pk, "position", m.position);
   pack_doubles(pk, "orientation_quat", m.orientation_quat);
   pack_doubles(pk, "velocity", m.velocity);
   pack_doubles(pk, "covariance", m.covariance);
+  if (m.velocity_covariance) pack_doubles(pk, "velocity_covariance", *m.velocity_covariance);
   pack_kv_u(pk, "feature_count", m.feature_count);
   pack_kv_u(pk, "reset_counter", m.reset_counter);
   pack_kv_s(pk, "state", m.state);
@@ -356,6 +357,9 @@ Result<Message> decode_map(const MapView& m, std::string_view type) {
     VN_TRY(m.get_array("orientation_quat", p.orientation_quat));
     VN_TRY(m.get_array("velocity", p.velocity));
     VN_TRY(m.get_array("covariance", p.covariance));
+    if (m.find("velocity_covariance") != nullptr) {
+      VN_TRY(m.get_array("velocity_covariance", p.velocity_covariance.emplace()));
+    }
     VN_TRY(m.get_int("feature_count", p.feature_count));
     VN_TRY(m.get_int("reset_counter", p.reset_counter));
     VN_TRY(m.get_string("state", p.state));

@@ -6,6 +6,7 @@
 #include <array>
 #include <cstddef>
 #include <cstdint>
+#include <optional>
 #include <span>
 #include <string>
 #include <string_view>
@@ -74,16 +75,22 @@ struct FrameReady {
   PixelFormat format{PixelFormat::kGray8};  ///< pixel format
 };
 
-/// engine → service: one pose estimate (engine world frame, IMU body).
+/// engine → service: one pose estimate of the IMU (body) frame in the engine's world frame.
+/// World: gravity-aligned with z up (against gravity); its yaw is the engine's own (usually the
+/// heading at initialisation). Body: the IMU frame the `imu` samples were given in (here body
+/// FLU). Velocity is the body origin's, in world axes.
 struct Pose {
   int64_t ts_us{0};                  ///< time of the estimate [us], service clock
   std::array<double, 3> position{};  ///< [m]
   std::array<double, 4> orientation_quat{1.0, 0.0, 0.0, 0.0};  ///< w, x, y, z
   std::array<double, 3> velocity{};                            ///< [m/s]
   std::array<double, 21> covariance{};  ///< upper triangle of the 6x6 pose covariance
-  uint32_t feature_count{0};            ///< tracked features
-  uint32_t reset_counter{0};            ///< engine's own reset count
-  std::string state;  ///< "off" "init" "converging" "converged" "degraded" "failed"
+  /// Optional (added in v1, absent = unknown): upper triangle xx xy xz yy yz zz of the 3x3
+  /// velocity covariance [m^2/s^2], world axes.
+  std::optional<std::array<double, 6>> velocity_covariance;
+  uint32_t feature_count{0};  ///< tracked features
+  uint32_t reset_counter{0};  ///< engine's own reset count
+  std::string state;          ///< "off" "init" "converging" "converged" "degraded" "failed"
 };
 
 /// engine → service: liveness beacon.

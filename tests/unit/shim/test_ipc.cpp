@@ -82,6 +82,12 @@ TEST(Ipc, ImuFramePoseAliveLogShutdownRoundTrip) {
   EXPECT_DOUBLE_EQ(q.covariance[20], 0.25);
   EXPECT_EQ(q.feature_count, 77u);
   EXPECT_EQ(q.state, "converged");
+  EXPECT_FALSE(q.velocity_covariance);  // absent on the wire = unknown
+  p.velocity_covariance = std::array<double, 6>{0.01, 0.0, 0.002, 0.02, 0.0, 0.03};
+  auto qv = roundtrip(p);
+  ASSERT_TRUE(qv.velocity_covariance);
+  EXPECT_DOUBLE_EQ((*qv.velocity_covariance)[2], 0.002);
+  EXPECT_DOUBLE_EQ((*qv.velocity_covariance)[5], 0.03);
   EXPECT_EQ(roundtrip(Alive{9, 1234}).rss_kb, 1234u);
   EXPECT_EQ(roundtrip(Log{"warn", "lost track"}).msg, "lost track");
   roundtrip(Shutdown{});
@@ -248,6 +254,10 @@ TEST(Ipc, RejectsBadPoseStateNonFiniteAndNonUnitQuaternion) {
   p.orientation_quat = {0.5, 0.0, 0.0, 0.0};
   EXPECT_NE(decode_error(*encode(p)).find("pose.orientation_quat: not a unit quaternion"),
             std::string::npos);
+  p.orientation_quat = {1.0, 0.0, 0.0, 0.0};
+  p.velocity_covariance = std::array<double, 6>{};
+  (*p.velocity_covariance)[4] = std::numeric_limits<double>::infinity();
+  EXPECT_EQ(decode_error(*encode(p)), "pose.velocity_covariance[4]: not finite");
 }
 
 TEST(Ipc, RejectsGarbageNonMapTrailingBytesAndOversize) {
