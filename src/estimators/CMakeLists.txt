@@ -4,4 +4,5 @@ vn_module(estimators
     null_estimator.cpp
     optical_flow.cpp
     gyro_bias.cpp
+    hybrid.cpp
   DEPS vn_core vn_flow vn_imu)

@@ -26,23 +26,28 @@ class EstimatorRegistry {
   /// EstimatorParams&)`, or a constructor from EstimatorParams, or a default constructor.
   template <class T>
   Status add() {
-    return add(std::string(T::kId), [](const EstimatorParams& params) -> Result<std::unique_ptr<Estimator>> {
-      if constexpr (requires { T::create(params); }) {
-        auto made = T::create(params);
-        if (!made) return tl::unexpected(made.error());
-        return std::unique_ptr<Estimator>(std::move(*made));
-      } else if constexpr (std::is_constructible_v<T, const EstimatorParams&>) {
-        return std::unique_ptr<Estimator>(std::make_unique<T>(params));
-      } else {
-        return std::unique_ptr<Estimator>(std::make_unique<T>());
-      }
-    });
+    return add(std::string(T::kId),
+               [](const EstimatorParams& params) -> Result<std::unique_ptr<Estimator>> {
+                 if constexpr (requires { T::create(params); }) {
+                   auto made = T::create(params);
+                   if (!made) return tl::unexpected(made.error());
+                   return std::unique_ptr<Estimator>(std::move(*made));
+                 } else if constexpr (std::is_constructible_v<T, const EstimatorParams&>) {
+                   return std::unique_ptr<Estimator>(std::make_unique<T>(params));
+                 } else {
+                   return std::unique_ptr<Estimator>(std::make_unique<T>());
+                 }
+               });
   }
+  /// Gives an already registered `id` (available or not) a new factory: how a layer above this
+  /// one (the app, which may spawn engine processes) makes an unavailable built-in mode real.
+  Status replace(std::string_view id, EstimatorFactory factory);
   /// Registers `id` as known but not buildable here; create() returns `reason`.
   Status add_unavailable(std::string id, std::string reason);
 
   /// Builds the estimator `id`; checks the built object's id() equals `id`.
-  [[nodiscard]] Result<std::unique_ptr<Estimator>> create(std::string_view id, const EstimatorParams& params) const;
+  [[nodiscard]] Result<std::unique_ptr<Estimator>> create(std::string_view id,
+                                                          const EstimatorParams& params) const;
   /// True if `id` is registered (available or not).
   [[nodiscard]] bool contains(std::string_view id) const;
   /// True if `id` is registered with a factory.
@@ -53,8 +58,8 @@ class EstimatorRegistry {
  private:
   struct Entry {
     std::string id;
-    EstimatorFactory factory;         // empty when unavailable
-    std::string unavailable_reason;   // why there is no factory
+    EstimatorFactory factory;        // empty when unavailable
+    std::string unavailable_reason;  // why there is no factory
   };
   [[nodiscard]] const Entry* find(std::string_view id) const;
   std::vector<Entry> entries_;
@@ -68,5 +73,8 @@ std::string_view estimator_id_for_mode(Mode mode);
 
 /// Builds the estimator for params.config.mode from the built-in registry.
 Result<std::unique_ptr<Estimator>> create_for_mode(const EstimatorParams& params);
+/// Builds the estimator for params.config.mode from `registry`.
+Result<std::unique_ptr<Estimator>> create_for_mode(const EstimatorRegistry& registry,
+                                                   const EstimatorParams& params);
 
 }  // namespace vn::estimators
