@@ -3,10 +3,12 @@
 #include <systemd/sd-daemon.h>
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <csignal>
 #include <cstdlib>
 
+#include "app/estimator_registry.hpp"
 #include "app/hardware_sources.hpp"
 #include "app/health_socket.hpp"
 #include "app/signals.hpp"
@@ -15,6 +17,7 @@
 #include "calibration/camchain.hpp"
 #include "calibration/runner.hpp"
 #include "core/fs.hpp"
+#include "estimators/null_estimator.hpp"
 #include "estimators/registry.hpp"
 #include "hal/fc_clock.hpp"
 #include "health/prearm.hpp"
@@ -80,11 +83,13 @@ std::optional<double> rate_hz(const std::deque<int64_t>& times, int64_t now_ns, 
 }  // namespace
 
 struct Service::Impl {
-  Impl(ServiceOptions o, const Clock& c, Service& s) : opt(std::move(o)), clock(c), self(s) {}
+  Impl(ServiceOptions o, const Clock& c, Service& s)
+      : opt(std::move(o)), clock(c), self(s), registry(make_app_registry(opt.vio, clock)) {}
 
   ServiceOptions opt;
   const Clock& clock;
   Service& self;
+  estimators::EstimatorRegistry registry;  // built-in + engine-backed VIO modes
   ConfigStore store;
   std::filesystem::path data_dir;
   ServiceSources src;
@@ -103,9 +108,10 @@ struct Service::Impl {
   std::atomic<bool> stopping{false};
   int64_t start_ns{0};
 
-  // Calibration in use.
+  // Calibration in use (cal2: the secondary camera, camchain cam1).
   mutable std::mutex cal_mutex;
   CameraCalibration cal;
+  std::optional<CameraCalibration> cal2;
 
   // Estimator: owned by the estimator thread; replacements wait in next_est.
   std::mutex swap_mutex;
@@ -116,10 +122,10 @@ struct Service::Impl {
   std::atomic<Mode> requested_mode{Mode::kOff};
   std::atomic<int> est_state{static_cast<int>(EstimatorState::kOff)};
 
-  // Newest-frame slot between capture and estimator.
+  // Newest-frame slot per camera (0 primary, 1 secondary) between capture and estimator.
   std::mutex frame_mutex;
   std::condition_variable frame_cv;
-  std::optional<Frame> pending_frame;
+  std::array<std::optional<Frame>, 2> pending_frame;
 
   // IMU samples in time order, pushed by capture (simulator) or the link thread (FC telemetry).
   std::mutex imu_mutex;
@@ -128,6 +134,11 @@ struct Service::Impl {
   // Live state for the health publisher.
   mutable std::mutex state_mutex;
   std::optional<EstimatorOutput> last_output;
+  std::optional<EstimatorOutput> last_flow_output;  // newest record with the flow half
+  std::optional<EstimatorOutput> last_vio_output;   // newest record of the VIO estimator (or half)
+  std::optional<int64_t> last_vio_pose_ns;          // when a VIO pose last reached the link
+  std::string estimator_error;                      // why the requested estimator is not running
+  std::deque<estimators::EstimatorEvent> recent_events;  // estimator events, newest last
   std::optional<int64_t> last_output_ns;
   std::deque<int64_t> flow_output_ns;
   std::deque<int64_t> imu_sample_ns;
@@ -144,19 +155,22 @@ struct Service::Impl {
   std::atomic<bool> calib_busy{false};
   int calib_jobs{0};
 
-  std::thread capture_thread, estimator_thread, health_thread;
+  std::thread capture_thread, capture2_thread, estimator_thread, health_thread;
 
   Status start();
   void stop();
   Status build_and_queue(const Config& config, Mode mode);
   std::vector<std::string> available_modes(const Config& c) const;
   Status mode_possible(const Config& c, Mode m) const;
-  void capture_loop();
+  void capture_loop(capture::CameraSource& camera, int camera_id);
   void estimator_loop();
+  void estimate_one(Frame& frame, int64_t& last_range_fed_ns);
+  const CameraCalibration* vio_calibration(const Config& c, Mode m) const;
   void health_loop();
   health::HealthSnapshot build_snapshot(int64_t now_ns) const;
   nlohmann::json health_json() const;
-  Status apply_calibration(const CameraCalibration& c);
+  Status apply_calibration(const CameraCalibration& c,
+                           const std::optional<CameraCalibration>& c2 = std::nullopt);
   void bus_log(const std::string& level, const std::string& msg);
   // Height sensors now: the companion's reading when fresh, else the FC's relayed one.
   struct RangeNow {
@@ -190,8 +204,15 @@ struct Service::Impl {
   }
 };
 
+// The calibration the VIO of mode m runs on (cal_mutex held by the caller), or null.
+const CameraCalibration* Service::Impl::vio_calibration(const Config& c, Mode m) const {
+  if (m != Mode::kHybridOfPlusVio) return &cal;
+  if (hybrid_vio_camera(c) == 0) return &cal;
+  return cal2 ? &*cal2 : nullptr;
+}
+
 Status Service::Impl::mode_possible(const Config& c, Mode m) const {
-  const auto& reg = estimators::builtin_registry();
+  const auto& reg = registry;
   const auto id = estimators::estimator_id_for_mode(m);
   if (!reg.available(id)) {
     auto why = reg.create(id, estimators::EstimatorParams{c, CameraCalibration{}, std::nullopt});
@@ -213,8 +234,19 @@ Status Service::Impl::mode_possible(const Config& c, Mode m) const {
     return fail(ErrorCode::kUnavailable, "mode optical_flow: no rangefinder");
   }
   if (is_vio_mode(m) && !imu) return fail(ErrorCode::kUnavailable, "mode {}: no IMU", to_string(m));
-  if (m == Mode::kHybridOfPlusVio && !c.secondary_camera) {
+  if (m == Mode::kHybridOfPlusVio && (!c.secondary_camera || !src.secondary_camera)) {
     return fail(ErrorCode::kUnavailable, "mode hybrid_of_plus_vio: no secondary camera");
+  }
+  if (is_vio_mode(m)) {
+    std::lock_guard lock(cal_mutex);
+    const CameraCalibration* vc = vio_calibration(c, m);
+    if (vc == nullptr) {
+      return fail(ErrorCode::kUnavailable, "mode {}: no calibration for the VIO camera",
+                  to_string(m));
+    }
+    if (auto r = vio_mode_runnable(m, opt.vio.engine, *vc); !r) {
+      return fail(r.error().code, "mode {}: {}", to_string(m), r.error().message);
+    }
   }
   return ok();
 }
@@ -234,19 +266,26 @@ Status Service::Impl::build_and_queue(const Config& config, Mode mode) {
   {
     std::lock_guard lock(cal_mutex);
     p.camera = cal;
+    p.secondary_camera = cal2;
   }
-  auto made = estimators::create_for_mode(p);
+  auto made = estimators::create_for_mode(registry, p);
   if (!made) return tl::unexpected(made.error());
+  {
+    std::lock_guard slock(state_mutex);
+    estimator_error.clear();
+  }
   std::lock_guard lock(swap_mutex);
   next_est = std::move(*made);
   next_mode = mode;
   return ok();
 }
 
-Status Service::Impl::apply_calibration(const CameraCalibration& c) {
+Status Service::Impl::apply_calibration(const CameraCalibration& c,
+                                        const std::optional<CameraCalibration>& c2) {
   {
     std::lock_guard lock(cal_mutex);
     cal = c;
+    if (c2) cal2 = c2;
   }
   // The new timeshift and intrinsics reach the estimator (and its time aligner) by rebuilding it.
   return build_and_queue(*store.current(), running_mode.load());
@@ -352,7 +391,11 @@ Status Service::Impl::start() {
 
   // 6. capture
   if (auto r = src.camera->open(); !r) return r;
-  capture_thread = std::thread([this] { capture_loop(); });
+  capture_thread = std::thread([this] { capture_loop(*src.camera, 0); });
+  if (src.secondary_camera) {
+    if (auto r = src.secondary_camera->open(); !r) return r;
+    capture2_thread = std::thread([this] { capture_loop(*src.secondary_camera, 1); });
+  }
   // 7. rangefinder
   if (src.rangefinder) src.rangefinder->start();
 
@@ -360,6 +403,7 @@ Status Service::Impl::start() {
   const auto camchain = data_dir / "camchain.yaml";
   CameraCalibration loaded =
       src.fallback_calibration ? *src.fallback_calibration : placeholder_for(*config);
+  std::optional<CameraCalibration> loaded2 = src.secondary_fallback_calibration;
   if (std::filesystem::exists(camchain)) {
     auto text = read_file(camchain);
     calibration::CamchainWarnings w;
@@ -368,6 +412,10 @@ Status Service::Impl::start() {
     if (chain && !chain->cameras.empty()) {
       loaded = chain->cameras.front().calibration;
       loaded.placeholder = false;
+      if (chain->cameras.size() > 1) {
+        loaded2 = chain->cameras[1].calibration;
+        loaded2->placeholder = false;
+      }
     } else {
       bus_log("warn", fmt::format("saved camchain ignored: {}",
                                   chain ? "no cameras" : chain.error().message));
@@ -376,13 +424,28 @@ Status Service::Impl::start() {
   {
     std::lock_guard lock(cal_mutex);
     cal = loaded;
+    cal2 = loaded2;
   }
 
   // 9. estimator (the pre-arm gate is pure and evaluated on each health tick)
   requested_mode = config->mode;
   const auto first = autodetect::resolve_mode(
       config->mode, {static_cast<bool>(src.rangefinder), static_cast<bool>(fc_range)});
-  if (auto r = build_and_queue(*config, first.effective); !r) return r;
+  if (auto r = build_and_queue(*config, first.effective); !r) {
+    // A VIO mode whose engine or calibration is missing must not keep the service (and its
+    // heartbeats, API and calibration path) down: it idles with the reason in the snapshot, the
+    // pre-arm gate blocks, and a camchain upload or a new mode rebuilds it.
+    if (!is_vio_mode(first.effective)) return r;
+    bus_log("error",
+            fmt::format("mode {} cannot start: {}", to_string(first.effective), r.error().message));
+    {
+      std::lock_guard slock(state_mutex);
+      estimator_error = r.error().message;
+    }
+    std::lock_guard lock(swap_mutex);
+    next_est = std::make_unique<estimators::NullEstimator>();
+    next_mode = first.effective;
+  }
   running_mode = first.effective;
 
   // 10. pipeline and health (the health socket exists before the thread that feeds it)
@@ -449,7 +512,9 @@ void Service::Impl::stop() {
   if (src.rangefinder) src.rangefinder->stop();
   if (src.imu) src.imu->stop();
   if (capture_thread.joinable()) capture_thread.join();
+  if (capture2_thread.joinable()) capture2_thread.join();
   if (src.camera) src.camera->close();
+  if (src.secondary_camera) src.secondary_camera->close();
   if (router && link) {
     const uint64_t before = link->stats().frames_sent;
     const uint64_t hb_before = router->stats().frames_out;
@@ -468,27 +533,29 @@ void Service::Impl::bus_log(const std::string& level, const std::string& msg) {
   self.bus_.publish(Event{Topic::kLog, {{"level", level}, {"msg", msg}}, clock.now_ns()});
 }
 
-void Service::Impl::capture_loop() {
+void Service::Impl::capture_loop(capture::CameraSource& camera, int camera_id) {
+  const auto slot = static_cast<std::size_t>(camera_id);
   while (!stopping) {
-    auto r = src.camera->next(100);
+    auto r = camera.next(100);
     if (!r) {
-      bus_log("error", fmt::format("capture {}: {}", src.camera->name(), r.error().message));
+      bus_log("error", fmt::format("capture {}: {}", camera.name(), r.error().message));
       return;
     }
     if (!*r) {
-      if (src.camera->exhausted()) return;
+      if (camera.exhausted()) return;
       continue;
     }
     Frame f = std::move(**r);
-    if (src.imu_pull) {
+    f.camera_id = camera_id;
+    if (src.imu_pull && camera_id == 0) {  // the IMU rides on the primary camera's clock
       for (const auto& s : src.imu_pull(f.t_exposure_ns + s_to_ns(src.imu_margin_s))) push_imu(s);
     }
     {
       std::lock_guard lock(frame_mutex);
       std::lock_guard slock(state_mutex);
       ++stats.frames_captured;
-      if (pending_frame) ++stats.frames_dropped;  // the estimator always takes the newest frame
-      pending_frame = std::move(f);
+      if (pending_frame[slot]) ++stats.frames_dropped;  // the estimator takes the newest frame
+      pending_frame[slot] = std::move(f);
     }
     frame_cv.notify_one();
   }
@@ -518,81 +585,105 @@ void Service::Impl::estimator_loop() {
       sd_notify(0, "WATCHDOG=1");
       next_ping_ns = clock.now_ns() + static_cast<int64_t>(watchdog_usec) * 1000 / 2;
     }
-    std::optional<Frame> frame;
+    std::vector<Frame> frames;
     {
       std::unique_lock lock(frame_mutex);
+      auto any = [this] { return pending_frame[0].has_value() || pending_frame[1].has_value(); };
       frame_cv.wait_for(lock, std::chrono::milliseconds(100),
-                        [this] { return pending_frame.has_value() || stopping.load(); });
-      if (!pending_frame || !est) continue;
-      frame = std::move(pending_frame);
-      pending_frame.reset();
+                        [&] { return any() || stopping.load(); });
+      if (!any() || !est) continue;
+      for (auto& p : pending_frame) {
+        if (!p) continue;
+        frames.push_back(std::move(*p));
+        p.reset();
+      }
     }
+    std::sort(frames.begin(), frames.end(),
+              [](const Frame& x, const Frame& y) { return x.t_exposure_ns < y.t_exposure_ns; });
     std::deque<ImuSample> imu;
     {
       std::lock_guard lock(imu_mutex);
       imu.swap(imu_queue);
     }
     for (const auto& s : imu) est->add_imu(s);
-    const auto ranges = range_now(clock.now_ns());
-    const std::optional<RangeReading>& range = ranges.reading;
-    if (range && range->t_sample_ns != last_range_fed_ns) {
-      est->add_range(*range);
-      last_range_fed_ns = range->t_sample_ns;
-    }
-    const int64_t now_feed = clock.now_ns();
-    if (running_mode.load() == Mode::kOpticalFlowDegraded) {
+    {
       std::lock_guard lock(state_mutex);
-      est->add_scale(ladder.pick(now_feed), now_feed);
+      stats.imu_samples += imu.size();
+      for (const auto& s : imu) imu_sample_ns.push_back(s.t_sample_ns);
+      while (imu_sample_ns.size() > 4000) imu_sample_ns.pop_front();
     }
-    auto out = est->add_frame(*frame);
-    const int64_t t_done = clock.now_ns();
-    est_state = static_cast<int>(est->state());
-    mavlink::Refusal refusal = mavlink::Refusal::kNoOutput;
-    int64_t t_link = t_done;
-    if (out && requested_mode.load() == Mode::kOpticalFlow &&
-        running_mode.load() == Mode::kOpticalFlowDegraded &&
-        (out->state == EstimatorState::kConverged || out->state == EstimatorState::kConverging)) {
-      // Auto-flipped: the operator asked for rangefinder-scaled flow, so what runs is degraded,
-      // and the heartbeat says so (CRITICAL after critical_after_ns).
-      out->state = EstimatorState::kDegraded;
+    for (auto& f : frames) estimate_one(f, last_range_fed_ns);
+    for (auto& e : est->drain_events()) {
+      bus_log(e.level, e.text);
+      std::lock_guard lock(state_mutex);
+      recent_events.push_back(std::move(e));
+      while (recent_events.size() > 20) recent_events.pop_front();
     }
-    if (out) {
-      // Only the companion's own reading goes to the FC: echoing its DISTANCE_SENSOR back is noise.
-      refusal = router->publish(*out, ranges.from_companion ? &*range : nullptr, t_done);
-      t_link = clock.now_ns();
-      if (opt.on_output) opt.on_output(*out);  // outside state_mutex: it may read the snapshot
-    }
-    std::lock_guard lock(state_mutex);
-    ++stats.frames_estimated;
-    stats.imu_samples += imu.size();
-    for (const auto& s : imu) imu_sample_ns.push_back(s.t_sample_ns);
-    while (imu_sample_ns.size() > 4000) imu_sample_ns.pop_front();
-    last_frame_ns = t_done;
-    if (range) {
-      last_valid_range_ns = range->t_sample_ns;
-      ++stats.range_readings;
-    }
-    if (!out) continue;
-    ++stats.outputs;
-    if (refusal == mavlink::Refusal::kNone) ++stats.published;
-    const bool bad =
-        out->state == EstimatorState::kDegraded || out->state == EstimatorState::kFailed;
-    bad_since_ns = bad ? (bad_since_ns < 0 ? t_done : bad_since_ns) : -1;
-    last_output = *out;
-    last_output_ns = t_done;
-    if (out->flow) flow_output_ns.push_back(t_done);
-    while (flow_output_ns.size() > 400) flow_output_ns.pop_front();
-    lat_est_ms.push_back(static_cast<double>(t_done - frame->t_exposure_ns) / 1e6);
-    lat_link_ms.push_back(static_cast<double>(t_link - t_done) / 1e6);
-    while (lat_est_ms.size() > 100) lat_est_ms.pop_front();
-    while (lat_link_ms.size() > 100) lat_link_ms.pop_front();
-    stats.latency.samples++;
-    stats.latency.exposure_to_estimate_ms = mean(lat_est_ms);
-    stats.latency.estimate_to_link_ms = mean(lat_link_ms);
-    stats.latency.exposure_to_link_ms_max =
-        std::max(stats.latency.exposure_to_link_ms_max,
-                 static_cast<double>(t_link - frame->t_exposure_ns) / 1e6);
   }
+}
+
+void Service::Impl::estimate_one(Frame& frame, int64_t& last_range_fed_ns) {
+  const auto ranges = range_now(clock.now_ns());
+  const std::optional<RangeReading>& range = ranges.reading;
+  if (range && range->t_sample_ns != last_range_fed_ns) {
+    est->add_range(*range);
+    last_range_fed_ns = range->t_sample_ns;
+  }
+  const int64_t now_feed = clock.now_ns();
+  if (running_mode.load() == Mode::kOpticalFlowDegraded) {
+    std::lock_guard lock(state_mutex);
+    est->add_scale(ladder.pick(now_feed), now_feed);
+  }
+  auto out = est->add_frame(frame);
+  const int64_t t_done = clock.now_ns();
+  est_state = static_cast<int>(est->state());
+  mavlink::Refusal refusal = mavlink::Refusal::kNoOutput;
+  int64_t t_link = t_done;
+  if (out && requested_mode.load() == Mode::kOpticalFlow &&
+      running_mode.load() == Mode::kOpticalFlowDegraded &&
+      (out->state == EstimatorState::kConverged || out->state == EstimatorState::kConverging)) {
+    // Auto-flipped: the operator asked for rangefinder-scaled flow, so what runs is degraded,
+    // and the heartbeat says so (CRITICAL after critical_after_ns).
+    out->state = EstimatorState::kDegraded;
+  }
+  if (out) {
+    // Only the companion's own reading goes to the FC: echoing its DISTANCE_SENSOR back is noise.
+    refusal = router->publish(*out, ranges.from_companion ? &*range : nullptr, t_done);
+    t_link = clock.now_ns();
+    if (opt.on_output) opt.on_output(*out);  // outside state_mutex: it may read the snapshot
+  }
+  std::lock_guard lock(state_mutex);
+  ++stats.frames_estimated;
+  last_frame_ns = t_done;
+  if (range) {
+    last_valid_range_ns = range->t_sample_ns;
+    ++stats.range_readings;
+  }
+  if (!out) return;
+  ++stats.outputs;
+  if (refusal == mavlink::Refusal::kNone) ++stats.published;
+  // Hybrid: each record carries its own half's state; the service is judged on the worse.
+  const EstimatorState judged =
+      running_mode.load() == Mode::kHybridOfPlusVio ? est->state() : out->state;
+  const bool bad = judged == EstimatorState::kDegraded || judged == EstimatorState::kFailed;
+  bad_since_ns = bad ? (bad_since_ns < 0 ? t_done : bad_since_ns) : -1;
+  last_output = *out;
+  if (out->flow) last_flow_output = *out;
+  if (out->vio || out->extras.count("vio_engine_running") != 0) last_vio_output = *out;
+  if (out->vio && refusal == mavlink::Refusal::kNone) last_vio_pose_ns = t_link;
+  last_output_ns = t_done;
+  if (out->flow) flow_output_ns.push_back(t_done);
+  while (flow_output_ns.size() > 400) flow_output_ns.pop_front();
+  lat_est_ms.push_back(static_cast<double>(t_done - frame.t_exposure_ns) / 1e6);
+  lat_link_ms.push_back(static_cast<double>(t_link - t_done) / 1e6);
+  while (lat_est_ms.size() > 100) lat_est_ms.pop_front();
+  while (lat_link_ms.size() > 100) lat_link_ms.pop_front();
+  stats.latency.samples++;
+  stats.latency.exposure_to_estimate_ms = mean(lat_est_ms);
+  stats.latency.estimate_to_link_ms = mean(lat_link_ms);
+  stats.latency.exposure_to_link_ms_max =
+      std::max(stats.latency.exposure_to_link_ms_max,
+               static_cast<double>(t_link - frame.t_exposure_ns) / 1e6);
 }
 
 void Service::Impl::health_loop() {
@@ -650,11 +741,16 @@ health::HealthSnapshot Service::Impl::build_snapshot(int64_t now) const {
   health::HealthSnapshot s;
   const Mode running = running_mode.load();
   const Mode requested = requested_mode.load();
-  const auto& reg = estimators::builtin_registry();
+  const auto& reg = registry;
   s.available_estimators = available_modes(*config);
   s.optical_flow_supported =
       src.camera && reg.available(estimators::estimator_id_for_mode(Mode::kOpticalFlow));
-  s.vio_supported = src.camera && (src.imu_pull || link) &&
+  bool engine_installed = false;  // any registered engine's binary, by the supervisor's lookup
+  for (const auto& e : shim::engine_registry()) {
+    engine_installed = engine_installed ||
+                       static_cast<bool>(shim::resolve_engine_binary(e.binary, opt.vio.engine));
+  }
+  s.vio_supported = src.camera && (src.imu_pull || link) && engine_installed &&
                     reg.available(estimators::estimator_id_for_mode(Mode::kVio));
   s.rangefinder_topology = std::string(to_string(config->rangefinder.topology));
   s.recommended_camera_id = src.camera ? src.camera->name() : std::string();
@@ -695,22 +791,31 @@ health::HealthSnapshot Service::Impl::build_snapshot(int64_t now) const {
   in.scale_pick = ladder.pick(now);
   in.scale_pick_ns = now;
   if (last_output) {
-    const auto& o = *last_output;
+    // VIO modes judge features on the VIO records (hybrid interleaves flow records).
+    const auto& o = is_vio_mode(running) && last_vio_output ? *last_vio_output : *last_output;
     s.estimator_feature_count = o.feature_count;
     s.estimator_drift_estimate_m = o.drift_estimate_m;
     s.camera_imu_sync_offset_ms = o.sync_offset_ms;
     in.sync_offset_ms = o.sync_offset_ms;
     in.feature_count = o.feature_count;
-    if (o.flow) {
-      s.flow_quality = o.flow->flow_quality;
-      in.flow_quality = o.flow->flow_quality;
-      if (o.flow->flow_distance_m > 0) s.flow_distance_m = o.flow->flow_distance_m;
-      s.flow_scale_source = std::string(to_string(o.flow->flow_scale_source));
+  }
+  if (last_flow_output && is_flow_mode(running)) {
+    const auto& f = *last_flow_output->flow;
+    s.flow_quality = f.flow_quality;
+    in.flow_quality = f.flow_quality;
+    if (f.flow_distance_m > 0) s.flow_distance_m = f.flow_distance_m;
+    s.flow_scale_source = std::string(to_string(f.flow_scale_source));
+  }
+  if (last_vio_output && is_vio_mode(running)) {
+    const auto& v = *last_vio_output;
+    s.vio_state = std::string(to_string(v.state));
+    if (v.vio) {
+      s.vio_reset_counter = v.vio->reset_counter;
+    } else if (auto it = v.extras.find("vio_engine_restarts"); it != v.extras.end()) {
+      s.vio_reset_counter = static_cast<int>(it->second);
     }
-    if (o.vio) {
-      s.vio_state = std::string(to_string(o.state));
-      s.vio_reset_counter = o.vio->reset_counter;
-    }
+  } else if (is_vio_mode(running)) {
+    s.vio_state = std::string(to_string(EstimatorState::kOff));  // nothing running yet
   }
   const auto comp = mavlink::component_state(
       last_output ? std::optional<EstimatorState>(last_output->state) : std::nullopt, bad_since_ns,
@@ -736,6 +841,41 @@ nlohmann::json Service::Impl::health_json() const {
       {"latencyEstimateToLinkMs", stats.latency.estimate_to_link_ms},
       {"latencyExposureToLinkMaxMs", stats.latency.exposure_to_link_ms_max},
   };
+  const Mode running = running_mode.load();
+  if (is_vio_mode(running)) {
+    // What the autopilot is (not) getting from VIO right now, and why.
+    nlohmann::json v = {{"engineRunning", nullptr},
+                        {"poseAgeMs", nullptr},
+                        {"engineRestarts", nullptr},
+                        {"lastPoseSentAgeMs", nullptr},
+                        {"error", estimator_error.empty() ? nlohmann::json(nullptr)
+                                                          : nlohmann::json(estimator_error)}};
+    if (last_vio_output) {
+      const auto& x = last_vio_output->extras;
+      if (auto it = x.find("vio_engine_running"); it != x.end())
+        v["engineRunning"] = it->second > 0;
+      if (auto it = x.find("vio_pose_age_ms"); it != x.end()) v["poseAgeMs"] = it->second;
+      if (auto it = x.find("vio_engine_restarts"); it != x.end()) v["engineRestarts"] = it->second;
+    }
+    if (last_vio_pose_ns) {
+      v["lastPoseSentAgeMs"] = static_cast<double>(clock.now_ns() - *last_vio_pose_ns) / 1e6;
+    }
+    nlohmann::json ev = nlohmann::json::array();
+    for (const auto& e : recent_events) ev.push_back({{"level", e.level}, {"text", e.text}});
+    v["events"] = ev;
+    j["vio"] = v;
+  }
+  if (running == Mode::kHybridOfPlusVio) {
+    const bool vio_down = !last_vio_output || last_vio_output->state == EstimatorState::kFailed ||
+                          last_vio_output->state == EstimatorState::kOff;
+    j["hybrid"] = {
+        {"vioState", last_vio_output ? std::string(to_string(last_vio_output->state)) : "off"},
+        {"flowState", last_flow_output ? std::string(to_string(last_flow_output->state)) : "off"},
+        {"vioDown", vio_down},
+        {"banner", vio_down ? nlohmann::json("VIO is down: optical flow only (position will drift)")
+                            : nlohmann::json(nullptr)},
+    };
+  }
   return j;
 }
 
@@ -828,7 +968,12 @@ Status Service::upload_camchain(const std::string& yaml) {
   if (auto r = write_file_atomic(camchain_path(), *text); !r) return r;
   CameraCalibration c = chain->cameras.front().calibration;
   c.placeholder = false;
-  return impl_->apply_calibration(c);
+  std::optional<CameraCalibration> c2;
+  if (chain->cameras.size() > 1) {
+    c2 = chain->cameras[1].calibration;
+    c2->placeholder = false;
+  }
+  return impl_->apply_calibration(c, c2);
 }
 
 Result<nlohmann::json> Service::start_calibration(const std::string& bundle_json) {

@@ -31,6 +31,7 @@
 #include "health/snapshot.hpp"
 #include "imu/imu_source.hpp"
 #include "rangefinder/base.hpp"
+#include "shim/vio_estimator.hpp"
 
 namespace vn::mavlink {
 class Link;
@@ -54,6 +55,8 @@ struct ServiceSources {
   /// Buses the drivers below talk through; declared first so they outlive the drivers.
   std::vector<std::shared_ptr<hal::I2cBus>> i2c_buses;
   std::unique_ptr<capture::CameraSource> camera;  ///< primary camera (required)
+  /// Second camera (hybrid: the other of forward/downward), or null; its frames get camera_id 1.
+  std::unique_ptr<capture::CameraSource> secondary_camera;
   /// Pulls IMU samples with t <= t_ns (the simulator); empty = IMU from the FC's RAW_IMU.
   std::function<std::vector<ImuSample>(int64_t t_ns)> imu_pull;
   /// A companion-side IMU with its own thread (BMI088); null = the FC streams it (or imu_pull).
@@ -65,6 +68,8 @@ struct ServiceSources {
   std::unique_ptr<rangefinder::RangeSensor> rangefinder;  ///< companion rangefinder, or null
   /// Calibration used when the data dir holds no camchain (placeholder flag kept as given).
   std::optional<CameraCalibration> fallback_calibration;
+  /// The same for the secondary camera (camchain cam1).
+  std::optional<CameraCalibration> secondary_fallback_calibration;
   int detected_camera_count{1};        ///< what autodetect (or the simulator) found
   std::string detected_rangefinder;    ///< driver found ("sim", "tfluna", "" none)
   std::optional<Mode> suggested_mode;  ///< autodetect's suggestion
@@ -100,6 +105,9 @@ struct ServiceOptions {
   /// Observer of every estimator output (the simulator's scoring, tests); runs on the estimator
   /// thread after the output was handed to the link, so it must not block.
   std::function<void(const EstimatorOutput&)> on_output;
+  /// VIO modes: engine install layout (vendor/ and libexec/ under install_dir), ring size,
+  /// supervision times and the engine's pose conventions.
+  shim::VioEstimatorOptions vio;
 };
 
 /// Per-stage latency of the pipeline [ms], over the last window of frames.

@@ -99,6 +99,23 @@ CameraCalibration SimWorld::calibration() const {
   return sim::calibration_of(options_.sim);
 }
 
+Iso3 forward_T_body_cam() {
+  Iso3 t = Iso3::Identity();
+  Mat3 r;
+  r << 0, 0, 1,  // body x (forward) = optical axis
+      -1, 0, 0,  // body y (left)    = −(image x)
+      0, -1, 0;  // body z (up)      = −(image y)
+  t.linear() = r;
+  return t;
+}
+
+std::optional<CameraCalibration> SimWorld::secondary_calibration() const {
+  if (!options_.secondary_T_body_cam) return std::nullopt;
+  sim::SimOptions o = options_.sim;
+  o.T_body_cam = *options_.secondary_T_body_cam;
+  return sim::calibration_of(o);
+}
+
 SourcesFactory SimWorld::sources_factory() {
   return [this](const Config&) -> Result<ServiceSources> {
     ServiceSources s;
@@ -111,11 +128,21 @@ SourcesFactory SimWorld::sources_factory() {
     s.imu_source_name = "sim";
     s.imu_margin_s =
         2.0 / options_.sim.imu_rate_hz + std::max(0.0, options_.sim.timeshift_cam_imu_s);
+    if (options_.secondary_T_body_cam) {
+      // Same seed and trajectory, another mount: the second view of the same world.
+      capture::SimSourceOptions so2 = so;
+      so2.sim.T_body_cam = *options_.secondary_T_body_cam;
+      so2.camera_id = 1;
+      s.secondary_camera = std::make_unique<PacedSimCamera>(so2, clock_);
+      CameraCalibration c2 = *secondary_calibration();
+      c2.placeholder = true;
+      s.secondary_fallback_calibration = c2;
+    }
     // Exact numbers, but flagged as a placeholder: "intrinsics loaded" means a camchain was.
     CameraCalibration fallback = calibration();
     fallback.placeholder = true;
     s.fallback_calibration = fallback;
-    s.detected_camera_count = 1;
+    s.detected_camera_count = options_.secondary_T_body_cam ? 2 : 1;
     if (options_.rangefinder) {
       auto r = std::make_unique<rangefinder::SimRangeSensor>(
           [this](int64_t t_ns) {

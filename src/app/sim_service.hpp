@@ -32,7 +32,13 @@ struct SimWorldOptions {
   double lead_s{0.5};                  ///< first frame this long after create() (service start-up)
   bool rangefinder{true};              ///< give the companion a simulated rangefinder
   rangefinder::SimRangeOptions range;  ///< its noise and limits
+  /// Mount of a second simulated camera (hybrid), same intrinsics and trajectory; none if unset.
+  std::optional<Iso3> secondary_T_body_cam;
 };
+
+/// A forward-looking mount for the simulator's second camera: optical axis along body +x, image
+/// right = body −y, image down = body −z.
+Iso3 forward_T_body_cam();
 
 /// Ground truth shared by the simulated sensors and the simulated FC.
 class SimWorld {
@@ -52,6 +58,8 @@ class SimWorld {
   [[nodiscard]] int64_t end_ns() const;
   /// The simulated camera's exact calibration as a camchain would carry it.
   [[nodiscard]] CameraCalibration calibration() const;
+  /// The second camera's (nullopt without secondary_T_body_cam).
+  [[nodiscard]] std::optional<CameraCalibration> secondary_calibration() const;
 
  private:
   SimWorld(SimWorldOptions options, const Clock& clock);

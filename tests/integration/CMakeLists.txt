@@ -14,3 +14,11 @@ add_dependencies(test_process vision-nav)
 # Staged install + .deb (issue 7 item 8); runs the installed binary, so it needs it built.
 add_test(NAME test_install COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/test_install.sh ${CMAKE_BINARY_DIR})
 set_tests_properties(test_install PROPERTIES TIMEOUT 900)
+
+# The VIO modes through the service on the simulator, with a test engine built from the SDK that
+# answers frames with the simulator's truth (and misbehaves on demand): no real engine yet.
+add_executable(vn_truth_engine truth_engine.cpp)
+target_link_libraries(vn_truth_engine PRIVATE vn_engine_sdk vn_sim vn_options)
+vn_test(test_service_vio THREADED SOURCES test_service_vio.cpp DEPS vn_app vn_calibration vn_mavlink nlohmann_json::nlohmann_json)
+add_dependencies(test_service_vio vn_truth_engine)
+target_compile_definitions(test_service_vio PRIVATE VN_TRUTH_ENGINE_PATH="$<TARGET_FILE:vn_truth_engine>")

@@ -170,7 +170,7 @@ TEST(VioFrames, EncoderSendsOdometryToPx4AndTheLegacyPairToArduPilotStampedWithT
   tm.offset_ns = 7 * kNsPerSec;
   const int64_t now = out.t_ns + 40 * kNsPerMs;  // 40 ms of pipeline latency
   mavlink::EncoderOptions px4;
-  px4.firmware = mavlink::Firmware::kPx4;
+  px4.firmware = Firmware::kPx4;
   mavlink::DialectEncoder ep(px4);
   auto e = ep.encode(out, nullptr, now, tm);
   ASSERT_EQ(e.messages.size(), 1u);
