@@ -91,8 +91,10 @@
     const a = Math.abs(ms);
     return a <= 10 ? 'good' : a <= SYNC_RED_MS ? 'fair' : 'bad';
   }
-  // DESIGN §11: the first matching reason, in this order.
+  // DESIGN §11: the first matching reason, in this order (hybrid's lost VIO half first: the
+  // autopilot is on flow alone).
   function fallbackReason(h) {
+    if (h.hybrid && h.hybrid.vioDown) return h.hybrid.banner || 'VIO is down: optical flow only';
     if (h.flowQuality !== null && h.flowQuality < flowGate) return `Flow quality ${h.flowQuality} is below the gate ${flowGate}`;
     if (h.cameraImuSyncOffsetMs !== null && Math.abs(h.cameraImuSyncOffsetMs) > SYNC_RED_MS) {
       return `Camera–IMU sync ${h.cameraImuSyncOffsetMs.toFixed(1)} ms is worse than ${SYNC_RED_MS} ms`;

@@ -176,7 +176,9 @@ TEST(VioFrames, EncoderSendsOdometryToPx4AndTheLegacyPairToArduPilotStampedWithT
   ASSERT_EQ(e.messages.size(), 1u);
   const auto* odo = std::get_if<mavlink::Odometry>(&e.messages[0]);
   ASSERT_NE(odo, nullptr);
-  EXPECT_EQ(odo->time_usec, 8'000'000u);  // pose time on the FC clock, not the send time
+  // The pose's time on our clock (PX4 and ArduPilot map it with their own TIMESYNC / jitter
+  // correction), not the send time 40 ms later, and without our offset applied first.
+  EXPECT_EQ(odo->time_usec, 1'000'000u);
   mavlink::EncoderOptions ap;
   ap.ardupilot_vio = mavlink::ArduPilotVioMessages::kVisionPositionAndSpeed;
   mavlink::DialectEncoder ea(ap);
