@@ -592,11 +592,14 @@ void Service::Impl::estimator_loop() {
       frame_cv.wait_for(lock, std::chrono::milliseconds(100),
                         [&] { return any() || stopping.load(); });
       if (!any() || !est) continue;
+      // Only hybrid consumes the second camera; other modes must never see its frames.
+      const bool both = running_mode.load() == Mode::kHybridOfPlusVio;
       for (auto& p : pending_frame) {
         if (!p) continue;
-        frames.push_back(std::move(*p));
+        if (p->camera_id == 0 || both) frames.push_back(std::move(*p));
         p.reset();
       }
+      if (frames.empty()) continue;
     }
     std::sort(frames.begin(), frames.end(),
               [](const Frame& x, const Frame& y) { return x.t_exposure_ns < y.t_exposure_ns; });

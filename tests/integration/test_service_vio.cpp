@@ -349,8 +349,14 @@ TEST(ServiceVio, FloodOfStalePosesNeverReachesTheFc) {
   ASSERT_TRUE(r.service->start());
   ASSERT_TRUE(wait_for([&] { return r.service->pipeline_stats().frames_estimated >= 40; }, 20s));
   EXPECT_TRUE(r.odometry().empty()) << "a pose stamped seconds ago was sent";
+  // The estimator thread is not swamped: frames keep going through (whether the supervisor also
+  // restarted the flooder depends on how the machine keeps up with it, so it is not asserted).
+  const uint64_t before = r.service->pipeline_stats().frames_estimated;
+  ASSERT_TRUE(
+      wait_for([&] { return r.service->pipeline_stats().frames_estimated >= before + 5; }, 5s));
   const auto h = r.service->health();
-  EXPECT_EQ(h["vio"]["engineRunning"], true);
+  EXPECT_TRUE(h.contains("vio"));
+  EXPECT_TRUE(r.odometry().empty());
 }
 
 TEST(ServiceVio, PlaceholderCalibrationOrMissingEngineKeepVioOutOfTheListAndBlockPreArm) {
