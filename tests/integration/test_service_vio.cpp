@@ -11,6 +11,7 @@
 
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <nlohmann/json.hpp>
 #include <opencv2/core/utility.hpp>
@@ -188,13 +189,17 @@ struct Rig {
 // Every ODOMETRY must be at most 200 ms old on arrival (and none may come from the future).
 int check_ages(const std::vector<Rig::Odo>& odo) {
   int synced = 0;
+  int64_t worst = 0;
   for (const auto& o : odo) {
     const int64_t age = o.t_rx_ns - o.t_pose_ns;
+    worst = std::max(worst, age);
     ++synced;
     EXPECT_LE(age, kMaxPoseAgeNs) << "pose " << static_cast<double>(age) / 1e6
                                   << " ms old reached the FC";
     EXPECT_GE(age, -5 * kNsPerMs) << "pose from the future";
   }
+  std::printf("  [figure] %d ODOMETRY at the FC, oldest on arrival %.1f ms\n", synced,
+              static_cast<double>(worst) / 1e6);
   return synced;
 }
 
@@ -240,6 +245,7 @@ TEST(ServiceVio, TruthEngineReachesTheFcAsFrdOdometryNeverStale) {
   // The engine's rate: one pose per 20 Hz frame, bar the odd dropped frame.
   const double span_s = ns_to_s(odo.back().t_pose_ns - odo[odo.size() - 40].t_pose_ns);
   const auto ps = r.service->pipeline_stats();
+  std::printf("  [figure] VIO rate at the FC %.1f Hz (camera 20 Hz)\n", 39.0 / span_s);
   EXPECT_GE(39.0 / span_s, 15.0) << "captured " << ps.frames_captured << " estimated "
                                  << ps.frames_estimated << " dropped " << ps.frames_dropped
                                  << " outputs " << ps.outputs << " published " << ps.published
@@ -277,6 +283,8 @@ TEST(ServiceVio, CrashedEngineRestartsWithinFiveSecondsAndResetCounterBumps) {
   // the autopilot sees is therefore < 5 s; allow handshake and scheduling slack.
   EXPECT_LT(first_after - last_before, 6 * kNsPerSec);
   EXPECT_LT(first_after - t_start, 10 * kNsPerSec);
+  std::printf("  [figure] crash: VIO gap at the FC %.2f s\n",
+              static_cast<double>(first_after - last_before) / 1e9);
   // The VIO heartbeat said CRITICAL during the gap (1 s without output), and the snapshot saw the
   // failure in the events.
   bool critical = false;
@@ -439,6 +447,8 @@ TEST(ServiceVio, HybridVioOnForwardFlowOnDownwardAndFlowSurvivesVioCrash) {
       }
     }
   }
+  std::printf("  [figure] hybrid: VIO gap %.2f s, %d OPTICAL_FLOW in it (%d with quality > 0)\n",
+              static_cast<double>(first_after - last_before) / 1e9, flow_in_gap, good_quality);
   EXPECT_GE(flow_in_gap, 10);
   EXPECT_GE(good_quality, flow_in_gap / 2);
   // No ODOMETRY ever came from the flow component, nor flow from the VIO one.
