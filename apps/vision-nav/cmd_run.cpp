@@ -1,5 +1,9 @@
 // vision-nav run --config FILE: the long-running service (systemd Type=notify).
 
+#include <unistd.h>
+
+#include <cstdlib>
+#include <filesystem>
 #include <iostream>
 #include <memory>
 #include <string>
@@ -33,6 +37,17 @@ Command add_run(CLI::App& root) {
             so.web_root = o->web_root;
             if (!o->data_dir.empty()) so.data_dir = o->data_dir;
             so.mirror_url = o->mirror;
+            // VIO engines are looked up under this install's prefix only (<prefix>/bin/vision-nav
+            // → <prefix>/libexec/vision-nav, <prefix>/vendor); the control socket goes to
+            // systemd's RuntimeDirectory when set.
+            std::error_code ec;
+            const auto exe = std::filesystem::read_symlink("/proc/self/exe", ec);
+            if (!ec && exe.parent_path().filename() == "bin") {
+              so.vio.engine.install_dir = exe.parent_path().parent_path();
+            }
+            if (const char* rt = std::getenv("RUNTIME_DIRECTORY"); rt != nullptr && *rt != '\0') {
+              so.vio.engine.runtime_dir = rt;
+            }
             so.health_socket = o->health_socket;
             vn::app::Service service(so);
             if (auto r = service.start(); !r) {
