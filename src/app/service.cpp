@@ -814,6 +814,7 @@ health::HealthSnapshot Service::Impl::build_snapshot(int64_t now) const {
     s.vio_state = std::string(to_string(v.state));
     if (v.vio) {
       s.vio_reset_counter = v.vio->reset_counter;
+      s.vio_quality = health::vio_quality_percent(v.state, *v.vio);
     } else if (auto it = v.extras.find("vio_engine_restarts"); it != v.extras.end()) {
       s.vio_reset_counter = static_cast<int>(it->second);
     }

@@ -1,5 +1,8 @@
 #include "health/snapshot.hpp"
 
+#include <algorithm>
+#include <cmath>
+
 namespace vn::health {
 namespace {
 
@@ -13,7 +16,8 @@ nlohmann::json or_null(const std::optional<T>& v) {
 nlohmann::json to_json(const PreArmReport& r) {
   nlohmann::json checks = nlohmann::json::array();
   for (const auto& c : r.checks) {
-    checks.push_back({{"id", c.id}, {"severity", std::string(to_string(c.severity))}, {"detail", c.detail}});
+    checks.push_back(
+        {{"id", c.id}, {"severity", std::string(to_string(c.severity))}, {"detail", c.detail}});
   }
   return {{"mode", r.mode}, {"armable", r.armable}, {"checks", checks}};
 }
@@ -47,6 +51,19 @@ nlohmann::json to_json(const HealthSnapshot& s) {
   j["estimatorFeatureCount"] = or_null(s.estimator_feature_count);
   j["estimatorDriftEstimateM"] = or_null(s.estimator_drift_estimate_m);
   return j;
+}
+
+int vio_quality_percent(EstimatorState state, const VioOutput& vio, double sigma_zero_m,
+                        int features_full) {
+  if (state != EstimatorState::kConverged && state != EstimatorState::kConverging) return 0;
+  const double var = vio.pose_covariance.topLeftCorner<3, 3>().trace() / 3.0;
+  if (!std::isfinite(var) || var < 0.0 || sigma_zero_m <= 0.0 || features_full <= 0) return 0;
+  const double from_sigma = std::clamp(1.0 - std::sqrt(var) / sigma_zero_m, 0.0, 1.0);
+  const double from_features =
+      std::clamp(static_cast<double>(vio.feature_count) / features_full, 0.0, 1.0);
+  const double q =
+      100.0 * from_sigma * from_features * (state == EstimatorState::kConverging ? 0.5 : 1.0);
+  return static_cast<int>(std::lround(q));
 }
 
 }  // namespace vn::health

@@ -7,6 +7,7 @@
 #include <string>
 #include <vector>
 
+#include "core/records.hpp"
 #include "health/prearm.hpp"
 
 namespace vn::health {
@@ -37,9 +38,15 @@ struct HealthSnapshot {
   std::optional<std::string> suggested_mode_reason;  ///< why
   std::optional<int> detected_camera_count;          ///< cameras found at start-up
   std::optional<std::string> detected_rangefinder_driver;  ///< driver found by probing
-  std::optional<int> estimator_feature_count;        ///< features tracked now
-  std::optional<double> estimator_drift_estimate_m;  ///< estimator's own drift guess
+  std::optional<int> estimator_feature_count;              ///< features tracked now
+  std::optional<double> estimator_drift_estimate_m;        ///< estimator's own drift guess
 };
+
+/// vioQuality 0–100 from the estimator's own figures: 0 unless converging/converged; otherwise
+/// the position standard deviation (100 at 0, 0 at `sigma_zero_m`) scaled by how many features
+/// back it (full at `features_full`); halved while converging. Never a constant guess.
+int vio_quality_percent(EstimatorState state, const VioOutput& vio, double sigma_zero_m = 0.5,
+                        int features_full = 40);
 
 /// The snapshot as JSON, every key present (null when unknown).
 nlohmann::json to_json(const HealthSnapshot& snapshot);

@@ -1,16 +1,38 @@
 #include <gtest/gtest.h>
 
+#include <limits>
+
 #include "health/snapshot.hpp"
 
 namespace vn::health {
 namespace {
 
-const char* const kKeys[] = {
-    "opticalFlowSupported", "vioSupported", "rangefinderTopology", "recommendedCameraId", "flowQuality", "flowRateHz",
-    "flowDistanceM", "vioState", "vioResetCounter", "vioQuality", "companionState", "mode", "availableEstimators",
-    "estimatorState", "flowScaleSource", "imuSource", "imuRateHz", "cameraImuSyncOffsetMs", "cameraIntrinsicsLoaded",
-    "preArmReport", "suggestedMode", "suggestedModeReason", "detectedCameraCount", "detectedRangefinderDriver",
-    "estimatorFeatureCount", "estimatorDriftEstimateM"};
+const char* const kKeys[] = {"opticalFlowSupported",
+                             "vioSupported",
+                             "rangefinderTopology",
+                             "recommendedCameraId",
+                             "flowQuality",
+                             "flowRateHz",
+                             "flowDistanceM",
+                             "vioState",
+                             "vioResetCounter",
+                             "vioQuality",
+                             "companionState",
+                             "mode",
+                             "availableEstimators",
+                             "estimatorState",
+                             "flowScaleSource",
+                             "imuSource",
+                             "imuRateHz",
+                             "cameraImuSyncOffsetMs",
+                             "cameraIntrinsicsLoaded",
+                             "preArmReport",
+                             "suggestedMode",
+                             "suggestedModeReason",
+                             "detectedCameraCount",
+                             "detectedRangefinderDriver",
+                             "estimatorFeatureCount",
+                             "estimatorDriftEstimateM"};
 
 TEST(HealthSnapshot, EveryDesignFieldPresentAndNullWhenUnknown) {
   const auto j = to_json(HealthSnapshot{});
@@ -48,6 +70,24 @@ TEST(HealthSnapshot, ValuesAndPreArmReportSerialise) {
   EXPECT_EQ(j["preArmReport"]["checks"][0]["id"], "rangefinder");
   EXPECT_EQ(j["preArmReport"]["checks"][0]["severity"], "blocking");
   EXPECT_EQ(j["preArmReport"]["checks"][0]["detail"], "no valid range for 0.80 s");
+}
+
+TEST(VioQuality, FollowsTheEstimatorsOwnCovarianceFeaturesAndState) {
+  VioOutput v;
+  v.pose_covariance = Mat6::Identity() * 0.01;  // σ = 0.1 m
+  v.feature_count = 80;
+  EXPECT_EQ(vio_quality_percent(EstimatorState::kConverged, v), 80);
+  EXPECT_EQ(vio_quality_percent(EstimatorState::kConverging, v), 40);
+  EXPECT_EQ(vio_quality_percent(EstimatorState::kInit, v), 0);
+  EXPECT_EQ(vio_quality_percent(EstimatorState::kFailed, v), 0);
+  v.feature_count = 10;  // a quarter of the features that make it full
+  EXPECT_EQ(vio_quality_percent(EstimatorState::kConverged, v), 20);
+  v.feature_count = 80;
+  v.pose_covariance = Mat6::Identity() * 0.36;  // σ = 0.6 m: beyond the zero point
+  EXPECT_EQ(vio_quality_percent(EstimatorState::kConverged, v), 0);
+  v.pose_covariance = Mat6::Identity() * 0.01;
+  v.pose_covariance(0, 0) = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_EQ(vio_quality_percent(EstimatorState::kConverged, v), 0);
 }
 
 }  // namespace
