@@ -101,7 +101,12 @@ bool DatasetRecorder::add_frame(const Frame& frame) {
     ++stats_.frames_dropped;
     return false;
   }
-  frames_.push_back(frame);
+  // The writer gets pixels of its own: a camera may hand out a buffer it reuses (V4L2 mmap), and a
+  // cv::Mat shared across threads is released through OpenCV's own atomics, which ThreadSanitizer
+  // cannot see (CI reported that as a race).
+  Frame owned = frame;
+  owned.gray = frame.gray.clone();
+  frames_.push_back(std::move(owned));
   wake_.notify_one();
   return true;
 }
