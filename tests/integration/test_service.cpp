@@ -19,6 +19,7 @@
 #include "calibration/camchain.hpp"
 #include "core/fs.hpp"
 #include "mavlink/generated/messages.hpp"
+#include "support/small_sim.hpp"
 
 // Last: resolv.h (pulled in by httplib) defines _res, which Eigen uses as a parameter name.
 #include <httplib.h>
@@ -82,20 +83,7 @@ TEST(ServiceOnSimulator, FlowToSimulatedFcOverUdpThenRangefinderDies) {
   const auto dir = temp_dir();
   ASSERT_FALSE(dir.empty());
 
-  SimWorldOptions wo;
-  wo.sim.trajectory = "figure8";
-  wo.sim.duration_s = 60.0;  // longer than the test: the service is stopped before the end
-  wo.sim.speed_m_s = 0.8;
-  // Small frames: the renderer has to keep real time, also under ThreadSanitizer.
-  wo.sim.camera.width = 160;
-  wo.sim.camera.height = 120;
-  wo.sim.camera.fx = wo.sim.camera.fy = 100.0;
-  wo.sim.camera.cx = 79.5;
-  wo.sim.camera.cy = 59.5;
-  wo.sim.camera_fps = 20.0;  // the renderer must keep real time, also under sanitizers
-  wo.sim.imu_rate_hz = 200.0;
-  wo.lead_s = 1.0;
-  auto world = SimWorld::create(wo);
+  auto world = SimWorld::create(vn::testing::small_world_options());
   ASSERT_TRUE(world) << world.error().message;
 
   mavlink::SimFcOptions fo;
@@ -103,23 +91,8 @@ TEST(ServiceOnSimulator, FlowToSimulatedFcOverUdpThenRangefinderDies) {
   auto rig = SimFcRig::start(fo, **world);
   ASSERT_TRUE(rig) << rig.error().message;
 
-  Config config;
-  config.mode = Mode::kOpticalFlow;
-  config.firmware = Firmware::kArdupilot;
-  config.mavlink.url = (*rig)->companion_url();
-  config.camera.width = 160;
-  config.camera.height = 120;
-  config.output_rate_hz = 20.0;
-  config.data_dir = dir.string();
-
-  ServiceOptions so;
-  so.config = config;
-  so.sources = (*world)->sources_factory();
-  so.skip_profile_gate = true;
-  so.http_port = 0;
-  so.http_token = "test-token";
-  so.sd_notify = false;
-  Service service(so);
+  const Config config = vn::testing::small_flow_config((*rig)->companion_url(), dir);
+  Service service(vn::testing::sim_service_options(config, **world, "test-token"));
   ASSERT_TRUE(service.start());
   const int port = service.http_port();
   ASSERT_GT(port, 0);
@@ -387,18 +360,7 @@ TEST(ServiceOnSimulator, FcRelayedRangefinderScalesFlowAndItsSilenceFlipsToDegra
   const Clock& clock = MonotonicClock::instance();
   const auto dir = temp_dir();
   ASSERT_FALSE(dir.empty());
-  SimWorldOptions wo;
-  wo.sim.trajectory = "figure8";
-  wo.sim.duration_s = 60.0;
-  wo.sim.speed_m_s = 0.8;
-  wo.sim.camera.width = 160;
-  wo.sim.camera.height = 120;
-  wo.sim.camera.fx = wo.sim.camera.fy = 100.0;
-  wo.sim.camera.cx = 79.5;
-  wo.sim.camera.cy = 59.5;
-  wo.sim.camera_fps = 20.0;
-  wo.sim.imu_rate_hz = 200.0;
-  wo.lead_s = 1.0;
+  SimWorldOptions wo = vn::testing::small_world_options();
   wo.rangefinder = false;  // the companion has none: the FC's DISTANCE_SENSOR is the only one
   auto world = SimWorld::create(wo);
   ASSERT_TRUE(world) << world.error().message;
@@ -408,22 +370,10 @@ TEST(ServiceOnSimulator, FcRelayedRangefinderScalesFlowAndItsSilenceFlipsToDegra
   auto rig = SimFcRig::start(fo, **world);
   ASSERT_TRUE(rig) << rig.error().message;
 
-  Config config;
-  config.mode = Mode::kOpticalFlow;
+  Config config = vn::testing::small_flow_config((*rig)->companion_url(), dir);
   config.rangefinder.topology = RangefinderTopology::kFc;
   config.rangefinder.driver = RangefinderDriver::kRelay;
-  config.mavlink.url = (*rig)->companion_url();
-  config.camera.width = 160;
-  config.camera.height = 120;
-  config.data_dir = dir.string();
-  ServiceOptions so;
-  so.config = config;
-  so.sources = (*world)->sources_factory();
-  so.skip_profile_gate = true;
-  so.http_port = 0;
-  so.http_token = "test-token";
-  so.sd_notify = false;
-  Service service(so);
+  Service service(vn::testing::sim_service_options(config, **world, "test-token"));
   ASSERT_TRUE(service.start());
   const int port = service.http_port();
 

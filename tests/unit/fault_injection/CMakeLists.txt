@@ -2,3 +2,4 @@
 # in its own folder so it builds without touching tests/integration/.
 vn_test(test_fault_injection THREADED SOURCES test_rangefinder_recovery.cpp test_fc_link_loss.cpp
         DEPS vn_app vn_mavlink vn_httplib nlohmann_json::nlohmann_json)
+target_include_directories(test_fault_injection PRIVATE ${CMAKE_SOURCE_DIR}/tests)

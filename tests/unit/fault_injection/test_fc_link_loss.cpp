@@ -23,6 +23,7 @@
 #include "app/service.hpp"
 #include "app/sim_service.hpp"
 #include "mavlink/generated/messages.hpp"
+#include "support/small_sim.hpp"
 
 // Last: resolv.h (pulled in by httplib) defines _res, which Eigen uses as a parameter name.
 #include <httplib.h>
@@ -134,19 +135,7 @@ TEST(FaultInjection, FcLinkLossAndReturn) {
   ASSERT_NE(::mkdtemp(tmpl.data()), nullptr);
   const std::filesystem::path dir = tmpl;
 
-  SimWorldOptions wo;
-  wo.sim.trajectory = "figure8";
-  wo.sim.duration_s = 90.0;
-  wo.sim.speed_m_s = 0.8;
-  wo.sim.camera.width = 160;
-  wo.sim.camera.height = 120;
-  wo.sim.camera.fx = wo.sim.camera.fy = 100.0;
-  wo.sim.camera.cx = 79.5;
-  wo.sim.camera.cy = 59.5;
-  wo.sim.camera_fps = 20.0;
-  wo.sim.imu_rate_hz = 200.0;
-  wo.lead_s = 1.0;
-  auto world = SimWorld::create(wo);
+  auto world = SimWorld::create(vn::testing::small_world_options(90.0));
   ASSERT_TRUE(world) << world.error().message;
   mavlink::SimFcOptions fo;
   fo.firmware = mavlink::Firmware::kArduPilot;
@@ -156,21 +145,9 @@ TEST(FaultInjection, FcLinkLossAndReturn) {
   const auto fc_port = static_cast<uint16_t>(std::stoi(url.substr(url.rfind(':') + 1)));
   LossyProxy proxy(fc_port);
 
-  Config config;
-  config.mode = Mode::kOpticalFlow;
-  config.firmware = Firmware::kArdupilot;
-  config.mavlink.url = "udp://127.0.0.1:" + std::to_string(proxy.port());
-  config.camera.width = 160;
-  config.camera.height = 120;
-  config.output_rate_hz = 20.0;
-  config.data_dir = dir.string();
-  ServiceOptions so;
-  so.config = config;
-  so.sources = (*world)->sources_factory();
-  so.skip_profile_gate = true;
-  so.http_port = 0;
-  so.sd_notify = false;
-  Service service(so);
+  const Config config =
+      vn::testing::small_flow_config("udp://127.0.0.1:" + std::to_string(proxy.port()), dir);
+  Service service(vn::testing::sim_service_options(config, **world));
   ASSERT_TRUE(service.start());
   const int port = service.http_port();
 
