@@ -82,9 +82,10 @@ TEST_F(Record, SimRecordingPlaysBackInOrderAndReplayScoresIt) {
   auto opened = src.open();
   ASSERT_TRUE(opened) << opened.error().describe();
   const auto& info = src.info();
-  // 1.8 s of frames at 15 Hz = 27; a loaded machine renders slower but the stamps stay honest.
+  // At most 2 s at 15 Hz with both ends included = 31 frames (CI once recorded exactly 31); a
+  // loaded machine renders slower but the stamps stay honest.
   EXPECT_GE(info.frames, 10u);
-  EXPECT_LE(info.frames, 30u);
+  EXPECT_LE(info.frames, 31u);
   EXPECT_EQ(info.frames, written);
   EXPECT_EQ(info.imu_samples, summary["imuSamples"].get<uint64_t>());
   EXPECT_GE(info.imu_samples, 8 * info.frames);  // the simulator's IMU runs far above 15 Hz
