@@ -1,0 +1,8 @@
+# Built-in VIO engine (pure: no I/O). frontend.* belongs to the front-end helper.
+set(vn_vio_sources engine.cpp msckf.cpp)
+if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/frontend.cpp)
+  list(APPEND vn_vio_sources frontend.cpp)
+endif()
+vn_module(vio
+  SOURCES ${vn_vio_sources}
+  DEPS vn_core opencv_core opencv_imgproc opencv_video opencv_calib3d opencv_features2d)

@@ -1,0 +1,1 @@
+#include "vio/msckf.hpp"

@@ -1,0 +1,13 @@
+# Filter tests (vio-filter helper) and front-end tests (vio-frontend helper), one target each.
+file(GLOB vn_vio_filter_tests ${CMAKE_CURRENT_SOURCE_DIR}/test_vio_filter*.cpp)
+if(vn_vio_filter_tests)
+  set(vn_vio_filter_deps vn_vio)
+  if(TARGET vn_sim)
+    list(APPEND vn_vio_filter_deps vn_sim)
+  endif()
+  vn_test(test_vio_filter SOURCES ${vn_vio_filter_tests} DEPS ${vn_vio_filter_deps})
+endif()
+file(GLOB vn_vio_frontend_tests ${CMAKE_CURRENT_SOURCE_DIR}/test_vio_frontend*.cpp)
+if(vn_vio_frontend_tests)
+  vn_test(test_vio_frontend SOURCES ${vn_vio_frontend_tests} DEPS vn_vio)
+endif()
