@@ -1,24 +1,227 @@
 #include "vio/engine.hpp"
 
+#include <cmath>
+#include <deque>
 #include <utility>
 
 namespace vn::vio {
+namespace {
+
+// Attitude whose body z is along the measured specific force (gravity up), yaw 0 (world x =
+// body x projected on the horizontal).
+Mat3 attitude_from_accel(const Vec3& accel_mean) {
+  const Vec3 z = accel_mean.normalized();
+  Vec3 x = Vec3::UnitX() - Vec3::UnitX().dot(z) * z;
+  if (x.norm() < 1e-3) x = Vec3::UnitY() - Vec3::UnitY().dot(z) * z;  // nose straight up
+  x.normalize();
+  const Vec3 y = z.cross(x);
+  Mat3 R_body_world;
+  R_body_world.col(0) = x;
+  R_body_world.col(1) = y;
+  R_body_world.col(2) = z;
+  return R_body_world.transpose();
+}
+
+}  // namespace
 
 struct VioEngine::Impl {
   VioOptions options;
   CameraCalibration camera;
+  FeatureTracker tracker;
+  MsckfFilter filter;
+  int64_t shift_ns{0};
+  std::deque<ImuSample> imu;           // not yet consumed by the filter (plus the init window)
+  std::vector<ImuSample> since_frame;  // consumed since the previous frame (ZUPT excitation)
+  std::optional<RangeReading> last_range;
+  uint64_t frame_id{0};
   int reset_counter{0};
+
+  Impl(const VioOptions& o, const CameraCalibration& c)
+      : options(o), camera(c), tracker(o.tracker, c), filter(o.filter, c.T_body_cam) {
+    shift_ns = static_cast<int64_t>(std::llround(c.timeshift_cam_imu_s * 1e9));
+  }
+
+  void clear() {
+    tracker.reset();
+    filter = MsckfFilter(options.filter, camera.T_body_cam);
+    since_frame.clear();
+  }
+
+  // Static (still) or in-motion initialisation from the IMU window ending at t_ns.
+  bool try_initialize(int64_t t_ns) {
+    const MsckfOptions& f = options.filter;
+    const auto window_ns = static_cast<int64_t>(f.init_window_s * 1e9);
+    std::vector<const ImuSample*> win;
+    for (const ImuSample& s : imu) {
+      if (s.t_sample_ns > t_ns - window_ns && s.t_sample_ns <= t_ns) win.push_back(&s);
+    }
+    if (win.size() < 10) return false;
+    const int64_t span = win.back()->t_sample_ns - win.front()->t_sample_ns;
+    if (static_cast<double>(span) < 0.8 * static_cast<double>(window_ns)) return false;
+    Vec3 a_mean = Vec3::Zero();
+    Vec3 w_mean = Vec3::Zero();
+    for (const ImuSample* s : win) {
+      a_mean += s->accel_m_s2;
+      w_mean += s->gyro_rad_s;
+    }
+    const auto count = static_cast<double>(win.size());
+    a_mean /= count;
+    w_mean /= count;
+    double a_var = 0.0;
+    for (const ImuSample* s : win) a_var += (s->accel_m_s2 - a_mean).squaredNorm();
+    const double a_std = std::sqrt(a_var / count);
+    const bool still = a_std < f.init_still_accel_std_m_s2 && w_mean.norm() < 0.05;
+    if (!still) {
+      if (!f.dynamic_init) return false;
+      // Give a still start the chance first: in motion only once two windows have passed.
+      if (imu.empty() || t_ns - imu.front().t_sample_ns < 2 * window_ns) return false;
+    }
+    ImuState state;
+    state.t_ns = t_ns;
+    state.R_world_body = attitude_from_accel(a_mean);
+    state.gyro_bias_rad_s = still ? w_mean : Vec3::Zero();
+    Mat15 P = Mat15::Zero();
+    const double att = still ? f.init_attitude_sigma_rad : f.init_attitude_sigma_moving_rad;
+    const double vel = still ? f.init_velocity_sigma_m_s : f.init_velocity_sigma_moving_m_s;
+    const double bg = still ? f.init_gyro_bias_sigma_rad_s * 0.3 : f.init_gyro_bias_sigma_rad_s;
+    P.block<3, 3>(kTheta, kTheta).diagonal() << att * att, att * att,
+        f.init_yaw_sigma_rad * f.init_yaw_sigma_rad;
+    P.block<3, 3>(kPos, kPos) =
+        f.init_position_sigma_m * f.init_position_sigma_m * Mat3::Identity();
+    P.block<3, 3>(kVel, kVel) = vel * vel * Mat3::Identity();
+    P.block<3, 3>(kBg, kBg) = bg * bg * Mat3::Identity();
+    P.block<3, 3>(kBa, kBa) =
+        f.init_accel_bias_sigma_m_s2 * f.init_accel_bias_sigma_m_s2 * Mat3::Identity();
+    filter.initialize(state, P);
+    // The filter starts at t_ns: samples up to it are spent.
+    std::vector<ImuSample> up_to;
+    while (!imu.empty() && imu.front().t_sample_ns <= t_ns) {
+      up_to.push_back(imu.front());
+      imu.pop_front();
+    }
+    filter.propagate(up_to, t_ns);
+    return true;
+  }
+
+  // Propagates to the frame's IMU time; returns the gyro-predicted camera rotation prev → cur.
+  std::optional<Mat3> prepare(int64_t t_imu_ns) {
+    since_frame.clear();
+    if (!filter.initialized()) return std::nullopt;
+    const Mat3 R_prev = filter.state().R_world_body;
+    std::vector<ImuSample> batch(imu.begin(), imu.end());
+    filter.propagate(batch, t_imu_ns);
+    while (!imu.empty() && imu.front().t_sample_ns <= t_imu_ns) {
+      since_frame.push_back(imu.front());
+      imu.pop_front();
+    }
+    const Mat3& R_bc = camera.T_body_cam.linear();
+    return Mat3(R_bc.transpose() * filter.state().R_world_body.transpose() * R_prev * R_bc);
+  }
+
+  std::optional<VioEstimate> finish(const TrackedFrame& tracked, int64_t t_imu_ns) {
+    ++frame_id;
+    if (!filter.initialized()) {
+      if (!try_initialize(t_imu_ns)) {
+        trim_imu(t_imu_ns);
+        return std::nullopt;
+      }
+    }
+    bool zupt = false;
+    if (options.filter.zupt && !tracked.features.empty() && frame_id > 1 &&
+        tracked.mean_parallax_px < options.filter.zupt_max_disparity_px) {
+      zupt = filter.zero_velocity_update(since_frame);
+    }
+    if (!zupt) filter.augment(frame_id);
+    std::vector<uint64_t> ids;
+    std::vector<Vec2> xy;
+    ids.reserve(tracked.features.size());
+    xy.reserve(tracked.features.size());
+    for (const FeatureObservation& f : tracked.features) {
+      ids.push_back(f.id);
+      xy.push_back(f.xy_norm);
+    }
+    filter.update_features(frame_id, ids, xy, !zupt);
+    if (last_range) {
+      const double age_s = std::abs(static_cast<double>(t_imu_ns - last_range->t_sample_ns)) * 1e-9;
+      if (age_s <= options.filter.range_max_age_s) filter.range_update(*last_range);
+      last_range.reset();
+    }
+    VioEstimate est = estimate(static_cast<int>(tracked.features.size()));
+    if (filter.check_divergence() != Divergence::kNone) {
+      est.state = EstimatorState::kFailed;
+      ++reset_counter;
+      est.reset_counter = reset_counter;
+      clear();
+    }
+    return est;
+  }
+
+  // Keeps only the init window of not-yet-consumed IMU while uninitialised.
+  void trim_imu(int64_t t_ns) {
+    const auto keep_ns = static_cast<int64_t>(4.0 * options.filter.init_window_s * 1e9);
+    while (!imu.empty() && imu.front().t_sample_ns < t_ns - keep_ns) imu.pop_front();
+  }
+
+  [[nodiscard]] VioEstimate estimate(int feature_count) const {
+    const ImuState& s = filter.state();
+    const MatX& P = filter.covariance();
+    VioEstimate e;
+    e.t_ns = s.t_ns;
+    e.T_world_body.linear() = s.R_world_body;
+    e.T_world_body.translation() = s.p_world_m;
+    e.v_world_m_s = s.v_world_m_s;
+    e.pose_covariance.topLeftCorner<3, 3>() = P.block<3, 3>(kPos, kPos);
+    e.pose_covariance.topRightCorner<3, 3>() = P.block<3, 3>(kPos, kTheta);
+    e.pose_covariance.bottomLeftCorner<3, 3>() = P.block<3, 3>(kTheta, kPos);
+    e.pose_covariance.bottomRightCorner<3, 3>() = P.block<3, 3>(kTheta, kTheta);
+    e.velocity_covariance = P.block<3, 3>(kVel, kVel);
+    e.feature_count = feature_count;
+    e.reset_counter = reset_counter;
+    e.gyro_bias_rad_s = s.gyro_bias_rad_s;
+    e.accel_bias_m_s2 = s.accel_bias_m_s2;
+    const FilterStats& st = filter.stats();
+    if (filter.starved_frames() >= options.filter.degraded_starved_frames) {
+      e.state = EstimatorState::kDegraded;
+    } else if (st.feature_updates + st.zupt_updates >= options.filter.converged_after_updates) {
+      e.state = EstimatorState::kConverged;
+    } else {
+      e.state = EstimatorState::kConverging;
+    }
+    return e;
+  }
 };
 
 Result<VioEngine> VioEngine::create(const VioOptions& options, const CameraCalibration& camera) {
-  if (camera.fx <= 0.0 || camera.fy <= 0.0) {
+  if (!(camera.fx > 0.0) || !(camera.fy > 0.0)) {
     return fail(ErrorCode::kInvalidArgument, "vio camera: focal length must be > 0, got {} {}",
                 camera.fx, camera.fy);
   }
-  auto impl = std::make_unique<Impl>();
-  impl->options = options;
-  impl->camera = camera;
-  return VioEngine(std::move(impl));
+  if (camera.width <= 0 || camera.height <= 0) {
+    return fail(ErrorCode::kInvalidArgument, "vio camera: image size must be > 0, got {}x{}",
+                camera.width, camera.height);
+  }
+  const MsckfOptions& f = options.filter;
+  if (f.max_clones < 2) {
+    return fail(ErrorCode::kInvalidArgument, "vio filter.max_clones: must be >= 2, got {}",
+                f.max_clones);
+  }
+  if (f.min_track_length < 2 || f.min_track_length > f.max_clones + 1) {
+    return fail(ErrorCode::kInvalidArgument,
+                "vio filter.min_track_length: must be in [2, max_clones + 1], got {}",
+                f.min_track_length);
+  }
+  if (!(f.pixel_noise_px > 0.0) || !(f.gyro_noise_density > 0.0) ||
+      !(f.accel_noise_density > 0.0) || !(f.gravity_m_s2 > 0.0)) {
+    return fail(ErrorCode::kInvalidArgument,
+                "vio filter: pixel_noise_px, noise densities and gravity must be > 0");
+  }
+  if (!(f.init_window_s > 0.0)) {
+    return fail(ErrorCode::kInvalidArgument, "vio filter.init_window_s: must be > 0, got {}",
+                f.init_window_s);
+  }
+  VioOptions resolved = options;
+  resolved.filter.focal_px = 0.5 * (camera.fx + camera.fy);
+  return VioEngine(std::make_unique<Impl>(resolved, camera));
 }
 
 VioEngine::VioEngine(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
@@ -26,19 +229,45 @@ VioEngine::VioEngine(VioEngine&&) noexcept = default;
 VioEngine& VioEngine::operator=(VioEngine&&) noexcept = default;
 VioEngine::~VioEngine() = default;
 
-void VioEngine::add_imu(const ImuSample& /*sample*/) {}
-void VioEngine::add_range(const RangeReading& /*reading*/) {}
-std::optional<VioEstimate> VioEngine::add_frame(const Frame& /*frame*/) {
-  return std::nullopt;
+void VioEngine::add_imu(const ImuSample& sample) {
+  if (!sample.gyro_rad_s.allFinite() || !sample.accel_m_s2.allFinite()) return;
+  if (!impl_->imu.empty() && sample.t_sample_ns <= impl_->imu.back().t_sample_ns) return;
+  if (impl_->filter.initialized() && sample.t_sample_ns <= impl_->filter.state().t_ns) return;
+  impl_->imu.push_back(sample);
 }
-std::optional<VioEstimate> VioEngine::add_tracked(const TrackedFrame& /*tracked*/) {
-  return std::nullopt;
+
+void VioEngine::add_range(const RangeReading& reading) {
+  if (reading.valid) impl_->last_range = reading;
 }
+
+std::optional<VioEstimate> VioEngine::add_frame(const Frame& frame) {
+  const int64_t t_imu = frame.t_exposure_ns + impl_->shift_ns;
+  if (impl_->filter.initialized() && t_imu <= impl_->filter.state().t_ns) return std::nullopt;
+  const std::optional<Mat3> R_cur_prev_cam = impl_->prepare(t_imu);
+  const TrackedFrame tracked =
+      impl_->tracker.track(frame.gray, frame.t_exposure_ns, R_cur_prev_cam);
+  return impl_->finish(tracked, t_imu);
+}
+
+std::optional<VioEstimate> VioEngine::add_tracked(const TrackedFrame& tracked) {
+  const int64_t t_imu = tracked.t_cam_ns + impl_->shift_ns;
+  if (impl_->filter.initialized() && t_imu <= impl_->filter.state().t_ns) return std::nullopt;
+  impl_->prepare(t_imu);
+  return impl_->finish(tracked, t_imu);
+}
+
 void VioEngine::reset() {
+  impl_->clear();
+  impl_->imu.clear();
   ++impl_->reset_counter;
 }
+
 int VioEngine::reset_counter() const {
   return impl_->reset_counter;
+}
+
+const MsckfFilter& VioEngine::filter() const {
+  return impl_->filter;
 }
 
 }  // namespace vn::vio

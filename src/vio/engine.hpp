@@ -14,8 +14,6 @@
 
 namespace vn::vio {
 
-using Mat6 = vn::Mat6;
-
 /// Engine tuning: front end plus filter.
 struct VioOptions {
   TrackerOptions tracker;  ///< KLT front end
@@ -57,6 +55,8 @@ class VioEngine {
   void reset();
   /// Resets since start (own divergence resets and reset() calls).
   [[nodiscard]] int reset_counter() const;
+  /// The filter (diagnostics and tests).
+  [[nodiscard]] const MsckfFilter& filter() const;
 
  private:
   struct Impl;
