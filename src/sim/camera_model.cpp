@@ -56,6 +56,17 @@ Iso3 default_T_body_cam() {
   return t;
 }
 
+Iso3 forward_T_body_cam() {
+  Mat3 r_body_cam;
+  // Columns: camera x, y, z axes expressed in the body (FLU) frame.
+  r_body_cam.col(0) = Vec3(0, -1, 0);
+  r_body_cam.col(1) = Vec3(0, 0, -1);
+  r_body_cam.col(2) = Vec3(1, 0, 0);
+  Iso3 t = Iso3::Identity();
+  t.linear() = r_body_cam;
+  return t;
+}
+
 Vec2 CameraModel::distort(const Vec2& xn) const {
   const double k1 = k_.radtan[0];
   const double k2 = k_.radtan[1];

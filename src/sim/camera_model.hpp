@@ -29,6 +29,10 @@ Status validate(const CameraIntrinsics& intrinsics, std::string_view prefix);
 /// right) = body −y (FLU), camera y (v, down) = body −x (toward the tail), camera z = body −z.
 Iso3 default_T_body_cam();
 
+/// Forward-looking mount (VIO in a room or corridor): camera z (optical axis) = body +x, camera x
+/// (u, right) = body −y, camera y (v, down) = body −z; at the body origin.
+Iso3 forward_T_body_cam();
+
 /// Projection and its inverse for one camera.
 class CameraModel {
  public:

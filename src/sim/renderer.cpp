@@ -3,16 +3,12 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <limits>
 #include <opencv2/core.hpp>
 #include <opencv2/core/utility.hpp>
 #include <utility>
 
 namespace vn::sim {
-namespace {
-// Mip levels of the fine layer over which its weight fades out (see GroundTexture).
-constexpr float kDetailFadeStart = 2.0f;
-constexpr float kDetailFadeEnd = 3.5f;
-}  // namespace
 
 Renderer::Renderer(const CameraModel& camera, std::shared_ptr<const GroundTexture> texture,
                    int sky_gray)
@@ -43,6 +39,11 @@ Renderer::Renderer(const CameraModel& camera, std::shared_ptr<const GroundTextur
   }
 }
 
+Renderer::Renderer(const CameraModel& camera, std::shared_ptr<const Scene> scene, int sky_gray)
+    : Renderer(camera, scene ? scene->ground() : nullptr, sky_gray) {
+  scene_ = std::move(scene);
+}
+
 void Renderer::render(const Iso3& T_world_cam, cv::Mat& out) const {
   out.create(k_.height, k_.width, CV_32F);
   out.setTo(cv::Scalar(0.0));
@@ -51,6 +52,10 @@ void Renderer::render(const Iso3& T_world_cam, cv::Mat& out) const {
 
 void Renderer::render_add(const Iso3& T_world_cam, float weight, cv::Mat& acc) const {
   CV_Assert(acc.type() == CV_32F && acc.rows == k_.height && acc.cols == k_.width);
+  if (scene_ && scene_->kind() != SceneKind::kGround) {
+    render_box(T_world_cam, weight, acc);
+    return;
+  }
   const Mat3 r = T_world_cam.linear();
   const Vec3 c = T_world_cam.translation();
   const float sky = weight * sky_gray_;
@@ -137,6 +142,156 @@ void Renderer::render_add(const Iso3& T_world_cam, float weight, cv::Mat& acc) c
                               value);
           }
         }
+        dst[u] += weight * value;
+      }
+    }
+  });
+}
+
+namespace {
+
+// One face's textures as local level views plus its texel coordinates of the camera centre.
+struct FaceView {
+  static constexpr int kMaxLevels = 24;
+  std::array<MipTexture::Level, kMaxLevels> cl{};
+  std::array<MipTexture::Level, kMaxLevels> dl{};
+  int cmax{0};
+  int dmax{0};
+  bool use_detail{false};
+  float wd{0.0f};
+  float cs{0.0f}, ct{0.0f}, cinv_s{0.0f}, cinv_t{0.0f}, clod_off{0.0f};
+  float ds{0.0f}, dt{0.0f}, dinv_s{0.0f}, dinv_t{0.0f}, dlod_off{0.0f};
+  int axis_s{0};
+  int axis_t{1};
+
+  FaceView(const GroundTexture& g, std::array<int, 2> axes, const Vec3& c) {
+    const MipTexture& coarse = g.coarse;
+    const MipTexture& detail = g.detail;
+    wd = g.detail_weight;
+    use_detail = wd > 0.0f && detail.level_count() > 0;
+    axis_s = axes[0];
+    axis_t = axes[1];
+    auto wrapped = [](double coord, int size) {
+      return static_cast<float>(coord - std::floor(coord / size) * size);
+    };
+    cmax = std::min(coarse.max_level(), kMaxLevels - 1);
+    for (int l = 0; l <= cmax; ++l) {
+      cl[static_cast<size_t>(l)] = coarse.levels()[static_cast<size_t>(l)];
+    }
+    cs = wrapped(c[axis_s] / coarse.m_per_texel_x(), coarse.width());
+    ct = wrapped(c[axis_t] / coarse.m_per_texel_y(), coarse.height());
+    cinv_s = static_cast<float>(1.0 / coarse.m_per_texel_x());
+    cinv_t = static_cast<float>(1.0 / coarse.m_per_texel_y());
+    clod_off = fast_log2(
+        static_cast<float>(1.0 / std::sqrt(coarse.m_per_texel_x() * coarse.m_per_texel_y())));
+    if (use_detail) {
+      dmax = std::min(detail.max_level(), kMaxLevels - 1);
+      for (int l = 0; l <= dmax; ++l) {
+        dl[static_cast<size_t>(l)] = detail.levels()[static_cast<size_t>(l)];
+      }
+      ds = wrapped(c[axis_s] / detail.m_per_texel_x(), detail.width());
+      dt = wrapped(c[axis_t] / detail.m_per_texel_y(), detail.height());
+      dinv_s = static_cast<float>(1.0 / detail.m_per_texel_x());
+      dinv_t = static_cast<float>(1.0 / detail.m_per_texel_y());
+      dlod_off = fast_log2(
+          static_cast<float>(1.0 / std::sqrt(detail.m_per_texel_x() * detail.m_per_texel_y())));
+    }
+  }
+
+  // Intensity at offsets (os, ot) [m] from the camera centre's projection on this face.
+  [[nodiscard]] float shade(float os, float ot, float log_fp) const {
+    float value = MipTexture::sample_levels(cl.data(), cmax, cs + os * cinv_s, ct + ot * cinv_t,
+                                            log_fp + clod_off);
+    if (use_detail) {
+      const float dlod = log_fp + dlod_off;
+      const float fade =
+          std::clamp((kDetailFadeEnd - dlod) / (kDetailFadeEnd - kDetailFadeStart), 0.0f, 1.0f);
+      if (fade > 0.0f) {
+        value +=
+            wd * fade *
+            (MipTexture::sample_levels(dl.data(), dmax, ds + os * dinv_s, dt + ot * dinv_t, dlod) -
+             value);
+      }
+    }
+    return value;
+  }
+};
+
+}  // namespace
+
+void Renderer::render_box(const Iso3& T_world_cam, float weight, cv::Mat& acc) const {
+  const Scene& scene = *scene_;
+  const Mat3 r = T_world_cam.linear();
+  const Vec3 c = T_world_cam.translation();
+  const float sky = weight * sky_gray_;
+  const Vec3& lo = scene.box_min();
+  const Vec3& hi = scene.box_max();
+  for (int a = 0; a < 3; ++a) {
+    if (!(c[a] > lo[a] && c[a] < hi[a])) {  // outside the box: its faces are not what it sees
+      acc += cv::Scalar(static_cast<double>(sky));
+      return;
+    }
+  }
+  // Face views are ~3 KiB each; built once per render, shared read-only by the row workers.
+  std::vector<FaceView> faces;
+  faces.reserve(6);
+  for (int f = 0; f < 6; ++f) {
+    const auto face = static_cast<Face>(f);
+    faces.emplace_back(scene.face_texture(face), Scene::face_axes(face), c);
+  }
+  // Distances from the camera to the low / high face of each axis (positive inside).
+  const std::array<float, 3> to_lo{static_cast<float>(lo.x() - c.x()),
+                                   static_cast<float>(lo.y() - c.y()),
+                                   static_cast<float>(lo.z() - c.z())};
+  const std::array<float, 3> to_hi{static_cast<float>(hi.x() - c.x()),
+                                   static_cast<float>(hi.y() - c.y()),
+                                   static_cast<float>(hi.z() - c.z())};
+  const bool ceiling = scene.has_ceiling();
+  Eigen::Matrix3f rf = r.cast<float>();
+  const int w = k_.width;
+
+  cv::parallel_for_(cv::Range(0, k_.height), [&](const cv::Range& rows) {
+    for (int v = rows.start; v < rows.end; ++v) {
+      auto* dst = acc.ptr<float>(v);
+      const size_t base = static_cast<size_t>(v) * static_cast<size_t>(w);
+      const float* ray = rays_.data() + 3 * base;
+      const float* ang = angular_.data() + base;
+      for (int u = 0; u < w; ++u, ray += 3) {
+        std::array<float, 3> d{};
+        for (int i = 0; i < 3; ++i) {
+          d[static_cast<size_t>(i)] = rf(i, 0) * ray[0] + rf(i, 1) * ray[1] + rf(i, 2) * ray[2];
+        }
+        // Nearest face: per axis the face the ray heads to, then the smallest distance.
+        float best = std::numeric_limits<float>::infinity();
+        int face = -1;
+        for (size_t a = 0; a < 3; ++a) {
+          const float da = d[a];
+          if (da > 1e-7f) {
+            const float t = to_hi[a] / da;
+            if (t < best) {
+              best = t;
+              face = static_cast<int>(2 * a + 1);
+            }
+          } else if (da < -1e-7f) {
+            const float t = to_lo[a] / da;
+            if (t < best) {
+              best = t;
+              face = static_cast<int>(2 * a);
+            }
+          }
+        }
+        const auto fz = static_cast<int>(Face::kCeiling);
+        if (face < 0 || (!ceiling && (face == fz || best * d[2] > to_hi[2]))) {
+          dst[u] += sky;
+          continue;
+        }
+        const FaceView& fv = faces[static_cast<size_t>(face)];
+        const float cos_inc = std::abs(d[static_cast<size_t>(face / 2)]);
+        // Footprint as on the ground: geometric mean of range·angle and range·angle/cos.
+        const float footprint_m = best * ang[u] / std::sqrt(cos_inc);
+        const float value =
+            fv.shade(best * d[static_cast<size_t>(fv.axis_s)],
+                     best * d[static_cast<size_t>(fv.axis_t)], fast_log2(footprint_m));
         dst[u] += weight * value;
       }
     }

@@ -16,7 +16,7 @@ constexpr uint64_t kStreamImage = 1000;
 
 bool is_builtin(const std::string& name) {
   return name == "hover" || name == "straight" || name == "figure8" || name == "yaw_spin" ||
-         name == "aggressive";
+         name == "aggressive" || name == "hover_square" || name == "corridor_run";
 }
 
 Status range_check(const char* field, double value, double lo, double hi, const char* unit) {
@@ -32,9 +32,11 @@ Status range_check(const char* field, double value, double lo, double hi, const 
 Status validate(const SimOptions& o) {
   if (!is_builtin(o.trajectory) &&
       !(o.trajectory.rfind("file:", 0) == 0 && o.trajectory.size() > 5)) {
-    return fail(ErrorCode::kInvalidArgument,
-                "trajectory: unknown '{}' (hover|straight|figure8|yaw_spin|aggressive|file:<path>)",
-                o.trajectory);
+    return fail(
+        ErrorCode::kInvalidArgument,
+        "trajectory: unknown '{}' "
+        "(hover|straight|figure8|yaw_spin|aggressive|hover_square|corridor_run|file:<path>)",
+        o.trajectory);
   }
   if (auto s = range_check("duration_s", o.duration_s, 0.001, 3600.0, "s"); !s) return s;
   if (auto s = range_check("height_m", o.height_m, 0.3, 10.0, "m"); !s) return s;
@@ -55,6 +57,7 @@ Status validate(const SimOptions& o) {
   }
   if (auto s = validate(o.imu, "imu"); !s) return s;
   if (auto s = validate(o.range, "range"); !s) return s;
+  if (auto s = validate(o.scene, "scene"); !s) return s;
   if (auto s = range_check("render.image_noise_std", o.render.image_noise_std, 0.0, 50.0, ""); !s) {
     return s;
   }
@@ -91,11 +94,11 @@ struct Simulator::Impl {
   uint64_t next_range{0};
 
   Impl(const SimOptions& o, std::shared_ptr<const Trajectory> traj,
-       std::shared_ptr<const GroundTexture> texture)
+       std::shared_ptr<const Scene> scene)
       : opt(o),
         camera(o.camera),
         trajectory(std::move(traj)),
-        renderer(camera, std::move(texture), o.render.sky_gray),
+        renderer(camera, std::move(scene), o.render.sky_gray),
         imu(o.imu, o.imu_rate_hz, stream_seed(o.seed, kStreamImu)),
         range(o.range, stream_seed(o.seed, kStreamRange)),
         shift_ns(s_to_ns(o.timeshift_cam_imu_s)) {}
@@ -123,6 +126,7 @@ Result<Simulator> Simulator::create(const SimOptions& options) {
   params.yaw_rate_rad_s = options.yaw_rate_rad_s;
   params.knot_dt_s = options.file_knot_dt_s;
   params.file_attitude = options.file_attitude;
+  params.seed = options.seed;
   std::shared_ptr<const Trajectory> traj;
   if (options.trajectory.rfind("file:", 0) == 0) {
     auto samples = load_pose_file(options.trajectory.substr(5));
@@ -137,7 +141,8 @@ Result<Simulator> Simulator::create(const SimOptions& options) {
   }
   auto texture = load_ground_texture(options.texture);
   if (!texture) return tl::unexpected(texture.error());
-  auto impl = std::make_unique<Impl>(options, traj, *texture);
+  auto scene = Scene::create(options.scene, *texture);
+  if (!scene) return tl::unexpected(scene.error());
   double duration = options.duration_s;
   // Keep every stream (frames are shifted by the time offset) inside the file's span.
   const double usable = traj->span_s() - std::abs(options.timeshift_cam_imu_s);
@@ -147,6 +152,21 @@ Result<Simulator> Simulator::create(const SimOptions& options) {
                 "trajectory: span {:.3f} s is too short for timeshift_cam_imu_s {}", traj->span_s(),
                 options.timeshift_cam_imu_s);
   }
+  if ((*scene)->kind() != SceneKind::kGround) {
+    // Frames look up to |shift| beyond the IMU span; 0.05 s steps move < 0.3 m at 5 m/s.
+    const double t_end = duration + std::abs(options.timeshift_cam_imu_s);
+    for (double t = -std::abs(options.timeshift_cam_imu_s); t <= t_end + 1e-9; t += 0.05) {
+      const Iso3 body = traj->pose(t);
+      if (auto s = (*scene)->check_inside(body.translation(), options.scene.trajectory_margin_m, t);
+          !s) {
+        return tl::unexpected(s.error());
+      }
+      if (auto s = (*scene)->check_inside((body * options.T_body_cam).translation(), 0.05, t); !s) {
+        return fail(s.error().code, "{} (camera position)", s.error().message);
+      }
+    }
+  }
+  auto impl = std::make_unique<Impl>(options, traj, *scene);
   impl->end_ns = options.start_ns + s_to_ns(duration);
   return Simulator(std::move(impl));
 }

@@ -1,6 +1,7 @@
 #pragma once
-// The deterministic simulator (DESIGN §9): a downward camera over a textured ground plane, IMU
-// and rangefinder, all from one smooth trajectory and one seed.
+// The deterministic simulator (DESIGN §9): a camera (downward over a textured ground plane, or
+// forward inside a room or corridor: SimOptions::scene), IMU and rangefinder, all from one
+// smooth trajectory and one seed.
 //
 // Clocks. The IMU clock is the truth clock: trajectory time τ = (t_imu_ns − start_ns)·1e-9 s.
 // Camera stamps follow Kalibr's timeshift_cam_imu: t_imu = t_cam + shift, i.e. a frame stamped
@@ -34,6 +35,7 @@
 #include "sim/imu_model.hpp"
 #include "sim/range_model.hpp"
 #include "sim/renderer.hpp"
+#include "sim/scene.hpp"
 #include "sim/texture.hpp"
 #include "sim/trajectory.hpp"
 
@@ -41,27 +43,30 @@ namespace vn::sim {
 
 /// Everything a simulation run depends on; same options (seed included) → identical output.
 struct SimOptions {
-  uint64_t seed{1};                   ///< seeds IMU, range and image noise streams
-  std::string trajectory{"figure8"};  ///< hover|straight|figure8|yaw_spin|aggressive|file:<path>
-  double duration_s{20.0};            ///< run length [s] (file trajectories: clipped to the file)
-  double height_m{1.5};               ///< nominal height above ground [m], 0.3..10
-  double speed_m_s{1.0};              ///< peak horizontal speed [m/s], 0..5
-  double yaw_rate_rad_s{1.0};         ///< yaw_spin rate / aggressive peak yaw rate [rad/s], |.|<=4
-  double camera_fps{30.0};            ///< frame rate [Hz]
-  CameraIntrinsics camera;            ///< intrinsics and radtan distortion
+  uint64_t seed{1};  ///< seeds IMU, range and image noise streams
+  std::string trajectory{
+      "figure8"};  ///< hover|straight|figure8|yaw_spin|aggressive|hover_square|corridor_run|file:<path>
+  double duration_s{20.0};     ///< run length [s] (file trajectories: clipped to the file)
+  double height_m{1.5};        ///< nominal height above ground [m], 0.3..10
+  double speed_m_s{1.0};       ///< peak horizontal speed [m/s], 0..5
+  double yaw_rate_rad_s{1.0};  ///< yaw_spin rate / aggressive peak yaw rate [rad/s], |.|<=4
+  double camera_fps{30.0};     ///< frame rate [Hz]
+  CameraIntrinsics camera;     ///< intrinsics and radtan distortion
   Iso3 T_body_cam{default_T_body_cam()};  ///< camera mount; default looks down, top = nose
   double imu_rate_hz{400.0};              ///< IMU rate [Hz], 200..1000
   double timeshift_cam_imu_s{0.0};        ///< Kalibr convention: t_imu = t_cam + shift [s]
   ImuNoiseOptions imu;                    ///< IMU noise densities and initial biases
   RangeOptions range;                     ///< rangefinder model
   TextureOptions texture;                 ///< ground texture (procedural or an image file)
+  SceneOptions scene;                     ///< ground plane only (default), room or corridor
   RenderOptions render;                   ///< pixel noise, motion blur
   double file_knot_dt_s{0.05};            ///< file trajectories: spline knot spacing [s]
   bool file_attitude{false};              ///< file: true = file rotations, false = tilt into accel
   int64_t start_ns{1'000'000'000};        ///< first timestamp; nonzero so "0" bugs show
 };
 
-/// Checks every field; the error names the first bad one ("camera_fps: ...").
+/// Checks every field; the error names the first bad one ("camera_fps: ..."). Whether the
+/// trajectory stays inside a room / corridor is checked by Simulator::create.
 Status validate(const SimOptions& options);
 
 /// True state of the vehicle at one time (plus, for frames, the true image flow).
@@ -91,7 +96,9 @@ struct ImuTruthSample {
 /// Streams frames, IMU and range readings in time order; each stream advances independently.
 class Simulator {
  public:
-  /// Validates the options (errors name the field), builds the trajectory and texture.
+  /// Validates the options (errors name the field), builds the trajectory, texture and scene;
+  /// in a room or corridor the trajectory (sampled every 0.05 s) must stay
+  /// scene.trajectory_margin_m inside every face (the error names the face's field).
   static Result<Simulator> create(const SimOptions& options);
   Simulator(Simulator&&) noexcept;
   Simulator& operator=(Simulator&&) noexcept;
@@ -112,7 +119,9 @@ class Simulator {
   [[nodiscard]] int64_t frame_stamp_ns(uint64_t k) const;
   /// T_world_cam of the frame stamped t_cam_ns (applies the time shift).
   [[nodiscard]] Iso3 T_world_cam_at(int64_t t_cam_ns) const;
-  /// Ground point (z = 0) seen at pixel px in the frame stamped t_cam_ns; nullopt above horizon.
+  /// Ground point (z = 0) seen at pixel px (ground plane only: walls of a room or corridor are
+  /// ignored, so this and the two flow helpers below are for downward-camera runs) in the frame
+  /// stamped t_cam_ns; nullopt above horizon.
   [[nodiscard]] std::optional<Vec3> ground_point(const Vec2& px, int64_t t_cam_ns) const;
   /// True flow of one pixel: where the ground point seen at px at t_from appears at t_to minus
   /// px; nullopt if it is not on the ground or leaves the image.

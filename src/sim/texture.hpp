@@ -133,6 +133,10 @@ std::shared_ptr<const GroundTexture> procedural_ground_texture(uint64_t texture_
 /// resized to power-of-two sides), else the procedural one.
 Result<std::shared_ptr<const GroundTexture>> load_ground_texture(const TextureOptions& options);
 
+/// Mip levels of a GroundTexture's fine layer over which its weight fades out.
+inline constexpr float kDetailFadeStart = 2.0f;
+inline constexpr float kDetailFadeEnd = 3.5f;
+
 /// log2 approximation (|error| < 0.005) good enough to pick a mip level in the render loop.
 inline float fast_log2(float x) {
   uint32_t bits = 0;

@@ -9,6 +9,8 @@
 #include <sstream>
 #include <utility>
 
+#include "sim/rng.hpp"
+
 namespace vn::sim {
 
 Vec3 Trajectory::omega_body(double t) const {
@@ -118,6 +120,151 @@ Sine bob(double h, double w) {
   return {0.1 * h, w, 0.0};
 }
 
+// C3 rest-to-rest profile f(u) = 35u⁴ − 84u⁵ + 70u⁶ − 20u⁷ on u in [0, 1]: zero velocity,
+// acceleration and jerk at both ends, so joined moves keep the angular rate continuous.
+struct Profile {
+  double f{0.0};
+  double df{0.0};   // d/dt
+  double ddf{0.0};  // d²/dt²
+};
+Profile rest_to_rest(double t, double t0, double duration) {
+  const double u = (t - t0) / duration;
+  if (u <= 0.0) return {0.0, 0.0, 0.0};
+  if (u >= 1.0) return {1.0, 0.0, 0.0};
+  const double u2 = u * u;
+  const double u3 = u2 * u;
+  const double u4 = u3 * u;
+  const double u5 = u4 * u;
+  const double u6 = u5 * u;
+  const double u7 = u6 * u;
+  return {35 * u4 - 84 * u5 + 70 * u6 - 20 * u7,
+          (140 * u3 - 420 * u4 + 420 * u5 - 140 * u6) / duration,
+          (420 * u2 - 1680 * u3 + 2100 * u4 - 840 * u5) / (duration * duration)};
+}
+// Peak of df for a unit move of unit duration (at u = 1/2).
+constexpr double kProfilePeakRate = 2.1875;
+
+// A chain of rest-to-rest moves from `start`; between moves the body holds still.
+struct Move {
+  double t0{0.0};
+  double duration{1.0};
+  Vec3 delta{Vec3::Zero()};
+};
+Pva eval_moves(const Vec3& start, const std::vector<Move>& moves, double t) {
+  Pva s;
+  s.p = start;
+  for (const Move& m : moves) {
+    const Profile f = rest_to_rest(t, m.t0, m.duration);
+    s.p += f.f * m.delta;
+    s.v += f.df * m.delta;
+    s.a += f.ddf * m.delta;
+  }
+  return s;
+}
+
+using PvaFn = std::function<Pva(double)>;
+
+class PlannedTrajectory final : public Trajectory {
+ public:
+  PlannedTrajectory(PvaFn pva, YawFn yaw, double end_s)
+      : pva_(std::move(pva)), yaw_(std::move(yaw)), end_s_(end_s) {}
+  [[nodiscard]] Pva pva(double t) const override { return pva_(t); }
+  [[nodiscard]] Mat3 rotation(double t) const override { return tilt_attitude(pva_(t).a, yaw_(t)); }
+  [[nodiscard]] double span_s() const override { return std::numeric_limits<double>::infinity(); }
+  [[nodiscard]] double end_s() const { return end_s_; }
+
+ private:
+  PvaFn pva_;
+  YawFn yaw_;
+  double end_s_;
+};
+
+struct Plan {
+  PvaFn pva;
+  YawFn yaw;
+  double end_s{0.0};
+};
+
+constexpr double kHoverSquareRestZ = 0.3;  // on its legs: body origin above the floor [m]
+
+Plan hover_square_plan(const TrajectoryParams& p) {
+  const double speed = std::max(p.speed_m_s, 0.1);
+  std::vector<Move> moves;
+  double t = 2.0;
+  moves.push_back({t, 6.0, Vec3(0, 0, p.height_m - kHoverSquareRestZ)});
+  t += 6.0;
+  const double jitter_full_s = t;
+  t += 60.0;
+  const double half = 0.5 * kHoverSquareSide_m;
+  for (const Vec2& d :
+       {Vec2(0, half), Vec2(-2 * half, 0), Vec2(0, -2 * half), Vec2(2 * half, 0), Vec2(0, half)}) {
+    const double duration = kProfilePeakRate * d.norm() / speed;
+    moves.push_back({t, duration, Vec3(d.x(), d.y(), 0.0)});
+    t += duration + 1.0;
+  }
+  t -= 1.0;
+  const double end_s = t + 50.0;
+  // Jitter: two sines per axis with seeded frequencies and phases, ±2.5 cm at most, faded in
+  // over the climb (C3) so the rest on the ground is still.
+  std::array<std::array<Sine, 2>, 3> jitter{};
+  Rng rng(stream_seed(p.seed, 4242));
+  for (auto& axis : jitter) {
+    for (Sine& term : axis) {
+      term = {0.0125, rng.uniform(0.6, 2.2), rng.uniform(0.0, 2.0 * std::numbers::pi)};
+    }
+  }
+  const Vec3 start(0, 0, kHoverSquareRestZ);
+  PvaFn pva = [moves, jitter, start, jitter_full_s](double tt) {
+    Pva s = eval_moves(start, moves, tt);
+    const Profile r = rest_to_rest(tt, 2.0, jitter_full_s - 2.0);
+    for (size_t i = 0; i < 3; ++i) {
+      double j = 0.0;
+      double dj = 0.0;
+      double ddj = 0.0;
+      for (const Sine& term : jitter[i]) {
+        j += term.p(tt);
+        dj += term.v(tt);
+        ddj += term.a(tt);
+      }
+      const auto k = static_cast<Eigen::Index>(i);
+      s.p[k] += r.f * j;
+      s.v[k] += r.df * j + r.f * dj;
+      s.a[k] += r.ddf * j + 2.0 * r.df * dj + r.f * ddj;
+    }
+    return s;
+  };
+  return {pva, [](double) { return 0.0; }, end_s};
+}
+
+constexpr double kCorridorRun_m = 60.0;
+
+Plan corridor_run_plan(const TrajectoryParams& p) {
+  const double speed = std::max(p.speed_m_s, 0.1);
+  const double duration = kProfilePeakRate * kCorridorRun_m / speed;
+  const double h = p.height_m;
+  // Weave as functions of the distance run x, so the body is still whenever x is.
+  constexpr double kTwoPi = 2.0 * std::numbers::pi;
+  const double ky = kTwoPi / 15.0;
+  const double kz = kTwoPi / 23.0;
+  const double kyaw = kTwoPi / 19.0;
+  PvaFn pva = [duration, h, ky, kz](double t) {
+    const Profile f = rest_to_rest(t, 3.0, duration);
+    const double x = kCorridorRun_m * f.f;
+    const double vx = kCorridorRun_m * f.df;
+    const double ax = kCorridorRun_m * f.ddf;
+    Pva s;
+    s.p = Vec3(x, 0.4 * std::sin(ky * x), h + 0.15 * std::sin(kz * x));
+    s.v = Vec3(vx, 0.4 * ky * std::cos(ky * x) * vx, 0.15 * kz * std::cos(kz * x) * vx);
+    s.a = Vec3(ax, 0.4 * ky * (std::cos(ky * x) * ax - ky * std::sin(ky * x) * vx * vx),
+               0.15 * kz * (std::cos(kz * x) * ax - kz * std::sin(kz * x) * vx * vx));
+    return s;
+  };
+  YawFn yaw = [duration, kyaw](double t) {
+    return 0.12 * std::sin(kyaw * kCorridorRun_m * rest_to_rest(t, 3.0, duration).f);
+  };
+  return {pva, yaw, 3.0 + duration + 2.0};
+}
+
 }  // namespace
 
 Result<std::shared_ptr<const Trajectory>> make_builtin_trajectory(const std::string& name,
@@ -127,6 +274,16 @@ Result<std::shared_ptr<const Trajectory>> make_builtin_trajectory(const std::str
   SineCurve c;
   c.offset = Vec3(0, 0, h);
   YawFn yaw = [](double) { return 0.0; };
+  if (name == "hover_square" || name == "corridor_run") {
+    if (!(speed >= 0.1)) {
+      return fail(ErrorCode::kOutOfRange, "speed_m_s: {} needs at least 0.1 m/s, got {}", name,
+                  speed);
+    }
+    const Plan plan =
+        name == "hover_square" ? hover_square_plan(params) : corridor_run_plan(params);
+    return std::shared_ptr<const Trajectory>(
+        std::make_shared<PlannedTrajectory>(plan.pva, plan.yaw, plan.end_s));
+  }
   if (name == "hover") {
     // Slow drift of ~0.05 m/s around the spot, small yaw wander.
     c.axes[0] = {{0.15, 0.31, 0.0}, {0.04, 0.83, 0.4}};
@@ -173,11 +330,19 @@ Result<std::shared_ptr<const Trajectory>> make_builtin_trajectory(const std::str
     const double yaw_amp = params.yaw_rate_rad_s / yaw_w;
     yaw = [yaw_amp, yaw_w](double t) { return yaw_amp * std::sin(yaw_w * t); };
   } else {
-    return fail(ErrorCode::kInvalidArgument,
-                "trajectory: unknown '{}' (hover|straight|figure8|yaw_spin|aggressive|file:<path>)",
-                name);
+    return fail(
+        ErrorCode::kInvalidArgument,
+        "trajectory: unknown '{}' "
+        "(hover|straight|figure8|yaw_spin|aggressive|hover_square|corridor_run|file:<path>)",
+        name);
   }
   return std::shared_ptr<const Trajectory>(std::make_shared<AnalyticTrajectory>(c, yaw));
+}
+
+double builtin_trajectory_end_s(const std::string& name, const TrajectoryParams& params) {
+  if (name == "hover_square") return hover_square_plan(params).end_s;
+  if (name == "corridor_run") return corridor_run_plan(params).end_s;
+  return 0.0;
 }
 
 Result<std::vector<PoseSample>> parse_pose_samples(const std::string& text) {

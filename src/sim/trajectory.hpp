@@ -23,6 +23,7 @@ struct TrajectoryParams {
   double yaw_rate_rad_s{1.0};  ///< yaw_spin rate, aggressive's peak yaw rate [rad/s]
   double knot_dt_s{0.05};      ///< file trajectories: B-spline knot spacing [s]
   bool file_attitude{false};   ///< file: use the file's rotations; false = tilt into accel
+  uint64_t seed{1};            ///< hover_square: seeds the hover jitter (phases, frequencies)
 };
 
 /// Position, velocity, acceleration in the world frame.
@@ -55,9 +56,24 @@ class Trajectory {
 /// Quadrotor attitude: body z along the thrust (a − g), heading yaw [rad] about world z.
 Mat3 tilt_attitude(const Vec3& accel_world, double yaw_rad);
 
-/// A named built-in trajectory: hover, straight, figure8, yaw_spin, aggressive.
+/// A named built-in trajectory: hover, straight, figure8, yaw_spin, aggressive, hover_square,
+/// corridor_run.
+///
+/// hover_square (the VIO hover test): 2 s at rest at 0.3 m, climb to height_m in 6 s, hover 60 s
+/// with ±2.5 cm seeded jitter, fly a 10 m square (x in [−10, 0], y in [−5, 5]: from (0, 0) to
+/// (0, 5), (−10, 5), (−10, −5), (0, −5), back to (0, 0); 1 s stop at each corner, each leg a C3
+/// rest-to-rest move peaking at speed_m_s), hover 50 s at (0, 0), heading +x throughout.
+/// corridor_run: 3 s at rest at (0, 0, height_m), then a 60 m rest-to-rest run along +x peaking
+/// at speed_m_s with a ±0.4 m lateral / ±0.15 m vertical weave and ±0.12 rad of yaw, then rest.
 Result<std::shared_ptr<const Trajectory>> make_builtin_trajectory(const std::string& name,
                                                                   const TrajectoryParams& params);
+
+/// Time [s] at which hover_square's final 50 s hover ends / corridor_run comes to rest (plus
+/// 2 s); 0 for the other (open-ended) built-ins.
+double builtin_trajectory_end_s(const std::string& name, const TrajectoryParams& params);
+
+/// Length [m] of the horizontal square flown by hover_square (for reports).
+inline constexpr double kHoverSquareSide_m = 10.0;
 
 /// One timestamped pose of a trajectory file (`t tx ty tz qx qy qz qw`).
 struct PoseSample {
