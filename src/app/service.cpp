@@ -129,7 +129,9 @@ struct Service::Impl {
 
   // IMU samples in time order, pushed by capture (simulator) or the link thread (FC telemetry).
   std::mutex imu_mutex;
+  std::condition_variable imu_cv;  // a sample arrived (the estimator may be waiting for it)
   std::deque<ImuSample> imu_queue;
+  std::optional<int64_t> newest_imu_ns;  // stamp of the newest sample ever pushed
 
   // Live state for the health publisher.
   mutable std::mutex state_mutex;
@@ -197,10 +199,14 @@ struct Service::Impl {
     return r;
   }
   void push_imu(const ImuSample& s) {
-    std::lock_guard lock(imu_mutex);
-    if (!imu_queue.empty() && s.t_sample_ns <= imu_queue.back().t_sample_ns) return;
-    imu_queue.push_back(s);
-    while (imu_queue.size() > 8192) imu_queue.pop_front();
+    {
+      std::lock_guard lock(imu_mutex);
+      if (!imu_queue.empty() && s.t_sample_ns <= imu_queue.back().t_sample_ns) return;
+      imu_queue.push_back(s);
+      while (imu_queue.size() > 8192) imu_queue.pop_front();
+      newest_imu_ns = std::max(newest_imu_ns.value_or(s.t_sample_ns), s.t_sample_ns);
+    }
+    imu_cv.notify_one();
   }
 };
 
@@ -506,6 +512,7 @@ void Service::Impl::stop() {
   for (int id : subscriptions) self.bus_.unsubscribe(id);
   subscriptions.clear();
   frame_cv.notify_all();
+  imu_cv.notify_all();
   if (calib_thread.joinable()) calib_thread.join();
   if (estimator_thread.joinable()) estimator_thread.join();
   if (health_thread.joinable()) health_thread.join();
@@ -605,7 +612,26 @@ void Service::Impl::estimator_loop() {
               [](const Frame& x, const Frame& y) { return x.t_exposure_ns < y.t_exposure_ns; });
     std::deque<ImuSample> imu;
     {
-      std::lock_guard lock(imu_mutex);
+      // Wait (bounded) until the IMU covers the newest frame on the IMU clock, so the estimator
+      // can close that frame's window now rather than one frame later. Without any IMU yet there
+      // is nothing to wait for.
+      int64_t shift_ns = 0;
+      {
+        std::lock_guard clock_guard(cal_mutex);
+        shift_ns = s_to_ns(cal.timeshift_cam_imu_s);
+      }
+      const int64_t need_ns = frames.back().t_exposure_ns + shift_ns;
+      std::unique_lock lock(imu_mutex);
+      // An IMU already further behind than the wait allows (stopped, or a link slower than
+      // imu_wait_ns) is not waited for: every frame would pay the whole wait for nothing.
+      auto covered = [&] {
+        return !newest_imu_ns || *newest_imu_ns >= need_ns ||
+               *newest_imu_ns < need_ns - opt.imu_wait_ns || stopping.load();
+      };
+      if (!imu_cv.wait_for(lock, std::chrono::nanoseconds(opt.imu_wait_ns), covered)) {
+        std::lock_guard slock(state_mutex);
+        ++stats.imu_late;
+      }
       imu.swap(imu_queue);
     }
     for (const auto& s : imu) est->add_imu(s);
@@ -838,6 +864,7 @@ nlohmann::json Service::Impl::health_json() const {
       {"framesCaptured", stats.frames_captured},
       {"framesEstimated", stats.frames_estimated},
       {"framesDropped", stats.frames_dropped},
+      {"framesImuLate", stats.imu_late},
       {"outputs", stats.outputs},
       {"published", stats.published},
       {"estimatorSwaps", stats.estimator_swaps},

@@ -108,6 +108,10 @@ struct ServiceOptions {
   /// VIO modes: engine install layout (vendor/ and libexec/ under install_dir), ring size,
   /// supervision times and the engine's pose conventions.
   shim::VioEstimatorOptions vio;
+  /// A frame waits at most this long for the IMU to cover its exposure before the estimator gets
+  /// it: an FC-streamed IMU arrives after the frame, and a frame processed before its gyro would
+  /// wait a whole frame period inside the estimator and reach the FC older than its flow window.
+  int64_t imu_wait_ns{40 * kNsPerMs};
 };
 
 /// Per-stage latency of the pipeline [ms], over the last window of frames.
@@ -123,6 +127,7 @@ struct PipelineStats {
   uint64_t frames_captured{0};   ///< frames from the camera
   uint64_t frames_estimated{0};  ///< frames the estimator consumed
   uint64_t frames_dropped{0};    ///< frames replaced in the queue before the estimator took them
+  uint64_t imu_late{0};          ///< frames handed on after imu_wait_ns without IMU covering them
   uint64_t outputs{0};           ///< estimator outputs
   uint64_t published{0};         ///< outputs the encoder sent (not refused)
   uint64_t imu_samples{0};       ///< IMU samples fed to the estimator

@@ -252,7 +252,13 @@ void FlowEstimatorBase::drain_pending(int64_t now_cam_ns) {
   while (!pending_.empty()) {
     const PendingFrame& f = pending_.front();
     auto gyro = aligner_.integrate_gyro(f.t0_cam_ns, f.t1_cam_ns, camera_.timeshift_cam_imu_s);
-    if (!gyro && gyro.error().code == ErrorCode::kUnavailable &&
+    // Waiting only helps an IMU that is streaming: one with no samples, or whose newest is
+    // already further behind the frame than the wait allows, cannot cover it in time, and
+    // holding the frame would only age the flow past its window.
+    const int64_t t1_imu_ns = f.t1_cam_ns + s_to_ns(camera_.timeshift_cam_imu_s);
+    const bool streaming =
+        aligner_.size() > 0 && aligner_.newest_ns() >= t1_imu_ns - options_.gyro_wait_ns;
+    if (!gyro && gyro.error().code == ErrorCode::kUnavailable && streaming &&
         now_cam_ns - f.t1_cam_ns < options_.gyro_wait_ns) {
       break;  // IMU still on its way; keep order, try again next frame
     }

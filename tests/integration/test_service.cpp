@@ -476,10 +476,13 @@ TEST(ServiceOnSimulator, TruthFromFcRendersAlongTheAutopilotsReportedPose) {
   for (const auto& r : (*sitl)->fc().received()) {
     flows += std::holds_alternative<mavlink::OpticalFlow>(r.msg) ? 1 : 0;
   }
-  // KNOWN DEFECT (issue 7 left open): most outputs are refused as stale_sample (203 of 214 in
-  // one run) because the estimator waits for the FC's TIMESYNC-mapped RAW_IMU to cover each
-  // frame, which arrives later than the flow window allows. Only "some flow reaches the FC" holds.
-  EXPECT_GT(flows, 0);
+  std::printf("truth-from-fc: %d OPTICAL_FLOW at the FC of %lld outputs\n", flows,
+              static_cast<long long>(summary->outputs));
+  // Each frame waits (bounded) for the FC's RAW_IMU to cover it, and the estimator does not hold
+  // frames for an IMU that is not streaming yet (before TIMESYNC converges): so nearly every
+  // output reaches the FC inside its window. Measured 219 of 221; before the fix 11 of 214 (the
+  // rest refused stale_sample, one or two frame periods late).
+  EXPECT_GE(flows, summary->outputs * 9 / 10);
   std::filesystem::remove_all(o.data_dir);
 }
 

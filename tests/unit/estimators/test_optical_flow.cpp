@@ -563,6 +563,40 @@ TEST(OpticalFlowEstimator, LateImuDelaysTheOutputButKeepsTheGyro) {
   }
 }
 
+TEST(OpticalFlowEstimator, WithoutAStreamingImuAFrameIsNotHeldForIt) {
+  // Before the FC's IMU is mapped (TIMESYNC not converged) there is no IMU at all, and later it
+  // may stop: waiting for it would only age each flow sample past its window (the encoder then
+  // refuses it as stale). Every output must describe the window ending at the frame just added.
+  auto est = make_of(params_for(calibration()));
+  PlaneScene scene(2.0);
+  int outputs = 0;
+  for (int k = 0; k < 30; ++k) {
+    const int64_t t = 5 * kNsPerSec + k * 33'333'333;
+    if (k >= 15 && k < 17) {
+      // IMU for a moment, then it stops for good (> gyro_wait behind every later frame).
+      for (int64_t ti = t - 30'000'000; ti <= t + 2'000'000; ti += 2'500'000) {
+        ImuSample s;
+        s.t_sample_ns = ti;
+        s.accel_m_s2 = Vec3(0, 0, 9.81);
+        est->add_imu(s);
+      }
+    }
+    RangeReading r;
+    r.t_sample_ns = t;
+    r.range_m = 2.0;
+    r.valid = true;
+    est->add_range(r);
+    Frame f;
+    f.t_exposure_ns = t;
+    f.gray = scene.render(Mat3::Identity(), Vec3(0.01 * k, 0, 0));
+    if (auto o = est->add_frame(f)) {
+      ++outputs;
+      EXPECT_EQ(o->t_ns, t) << "frame " << k << ": the output lags the newest frame";
+    }
+  }
+  EXPECT_GE(outputs, 12);
+}
+
 TEST(OpticalFlowEstimator, LowTextureGivesQualityZeroAndDegrades) {
   auto est = make_of(params_for(calibration()));
   Rig rig(*est, R_body_cam_downward(), 2.0);
