@@ -1,5 +1,6 @@
 #include "vio/frontend.hpp"
 
+#include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <cmath>
 #include <numeric>
@@ -7,6 +8,7 @@
 #include <opencv2/features2d.hpp>
 #include <opencv2/imgproc.hpp>
 #include <opencv2/video/tracking.hpp>
+#include <random>
 
 namespace vn::vio {
 
@@ -178,53 +180,22 @@ TrackedFrame FeatureTracker::track(const cv::Mat& gray, int64_t t_cam_ns,
     }
     out.mean_klt_error = error_count > 0 ? error_sum / error_count : 0.0;
 
-    // Epipolar RANSAC on undistorted points, scaled by the focal length so the threshold is in
-    // pixels. Skipped when too few points or too little motion make the fit meaningless.
-    if (static_cast<int>(kept.size()) >= options_.ransac_min_points) {
+    if (!kept.empty()) {
       std::vector<cv::Point2f> a;
       std::vector<cv::Point2f> b;
       a.reserve(kept.size());
       b.reserve(kept.size());
-      std::vector<double> motion;
-      motion.reserve(kept.size());
       for (const std::size_t i : kept) {
         a.push_back(prev_px[i]);
         b.push_back(cur_px[i]);
-        motion.push_back(distance(prev_px[i], cur_px[i]));
       }
-      std::nth_element(motion.begin(),
-                       motion.begin() + static_cast<std::ptrdiff_t>(motion.size() / 2),
-                       motion.end());
-      const double median_motion = motion[motion.size() / 2];
-      if (median_motion >= options_.ransac_min_motion_px) {
-        const auto xa = model_.undistort(a);
-        const auto xb = model_.undistort(b);
-        const double f = 0.5 * (model_.calibration().fx + model_.calibration().fy);
-        std::vector<cv::Point2d> ua;
-        std::vector<cv::Point2d> ub;
-        ua.reserve(xa.size());
-        ub.reserve(xb.size());
-        for (std::size_t j = 0; j < xa.size(); ++j) {
-          ua.emplace_back(f * xa[j].x(), f * xa[j].y());
-          ub.emplace_back(f * xb[j].x(), f * xb[j].y());
-        }
-        std::vector<uchar> inlier;
-        const cv::Mat F =
-            cv::findFundamentalMat(ua, ub, cv::FM_RANSAC, options_.ransac_threshold_px,
-                                   options_.ransac_confidence, inlier);
-        if (!F.empty() && inlier.size() == kept.size()) {
-          std::vector<std::size_t> filtered;
-          filtered.reserve(kept.size());
-          for (std::size_t j = 0; j < kept.size(); ++j) {
-            if (inlier[j] != 0) {
-              filtered.push_back(kept[j]);
-            } else {
-              ++out.ransac_outliers;
-            }
-          }
-          kept = std::move(filtered);
-        }
+      const auto inlier = epipolar_inliers(a, b, R_cur_prev_cam, out);
+      std::vector<std::size_t> filtered;
+      filtered.reserve(kept.size());
+      for (std::size_t j = 0; j < kept.size(); ++j) {
+        if (inlier[j] != 0) filtered.push_back(kept[j]);
       }
+      kept = std::move(filtered);
     }
 
     std::vector<Track> next;
@@ -257,13 +228,177 @@ TrackedFrame FeatureTracker::track(const cv::Mat& gray, int64_t t_cam_ns,
   return out;
 }
 
+std::vector<uchar> FeatureTracker::epipolar_inliers(const std::vector<cv::Point2f>& prev_px,
+                                                    const std::vector<cv::Point2f>& cur_px,
+                                                    const std::optional<Mat3>& R_cur_prev_cam,
+                                                    TrackedFrame& out) const {
+  const std::size_t n = prev_px.size();
+  std::vector<uchar> inlier(n, 1);
+  if (static_cast<int>(n) < options_.ransac_min_points) return inlier;
+  const auto xa = model_.undistort(prev_px);
+  const auto xb = model_.undistort(cur_px);
+  const double f = 0.5 * (model_.calibration().fx + model_.calibration().fy);
+
+  // Motion that geometry can explain: with the gyro rotation, what is left after derotation
+  // (translation parallax); without it, the raw displacement.
+  std::vector<double> residual(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    Vec2 predicted = xa[i];
+    if (R_cur_prev_cam) {
+      const Vec3 d = *R_cur_prev_cam * Vec3(xa[i].x(), xa[i].y(), 1.0);
+      predicted = d.z() > 1e-6 ? Vec2(d.x() / d.z(), d.y() / d.z()) : xb[i];
+    }
+    residual[i] = f * (xb[i] - predicted).norm();
+  }
+  std::vector<double> sorted = residual;
+  std::nth_element(sorted.begin(), sorted.begin() + static_cast<std::ptrdiff_t>(n / 2),
+                   sorted.end());
+  const double median = sorted[n / 2];
+
+  if (median < options_.ransac_min_parallax_px) {
+    // Too little parallax for the essential matrix (it is undetermined under pure rotation).
+    // With the gyro the inliers all sit near their derotated position; anything far from it
+    // moved on its own.
+    if (R_cur_prev_cam) {
+      const double gate = std::max(options_.rotation_gate_px, 5.0 * median);
+      for (std::size_t i = 0; i < n; ++i) {
+        if (residual[i] > gate) {
+          inlier[i] = 0;
+          ++out.ransac_outliers;
+        }
+      }
+    } else {
+      // Without the gyro: small motion is close to a homography (rotation, or any motion over
+      // a plane) whatever the depths, so points far from the best one moved on their own.
+      std::vector<uchar> mask;
+      const cv::Mat H = cv::findHomography(prev_px, cur_px, cv::RANSAC, options_.rotation_gate_px,
+                                           mask, 500, options_.ransac_confidence);
+      if (!H.empty() && mask.size() == n) {
+        for (std::size_t i = 0; i < n; ++i) {
+          if (mask[i] == 0) {
+            inlier[i] = 0;
+            ++out.ransac_outliers;
+          }
+        }
+      }
+    }
+    return inlier;
+  }
+
+  if (R_cur_prev_cam) {
+    std::vector<Vec3> derotated(n);
+    std::vector<Vec3> cur(n);
+    for (std::size_t i = 0; i < n; ++i) {
+      derotated[i] = *R_cur_prev_cam * Vec3(xa[i].x(), xa[i].y(), 1.0);
+      cur[i] = Vec3(xb[i].x(), xb[i].y(), 1.0);
+    }
+    const auto mask = translation_ransac(derotated, cur, options_.ransac_threshold_px / f);
+    for (std::size_t i = 0; i < n; ++i) {
+      if (mask[i] == 0) {
+        inlier[i] = 0;
+        ++out.ransac_outliers;
+      }
+    }
+    return inlier;
+  }
+
+  // No gyro: five-point essential-matrix RANSAC on undistorted normalized points. On a planar
+  // scene it has a two-fold ambiguity (the second solution can absorb a coherent outlier
+  // cluster), which the gyro path above does not have.
+  std::vector<cv::Point2d> ua;
+  std::vector<cv::Point2d> ub;
+  ua.reserve(n);
+  ub.reserve(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    ua.emplace_back(xa[i].x(), xa[i].y());
+    ub.emplace_back(xb[i].x(), xb[i].y());
+  }
+  std::vector<uchar> mask;
+  const cv::Mat E =
+      cv::findEssentialMat(ua, ub, cv::Mat::eye(3, 3, CV_64F), cv::RANSAC,
+                           options_.ransac_confidence, options_.ransac_threshold_px / f, mask);
+  if (E.empty() || mask.size() != n) return inlier;
+  for (std::size_t i = 0; i < n; ++i) {
+    if (mask[i] == 0) {
+      inlier[i] = 0;
+      ++out.ransac_outliers;
+    }
+  }
+  return inlier;
+}
+
+std::vector<uchar> FeatureTracker::translation_ransac(const std::vector<Vec3>& derotated_prev,
+                                                      const std::vector<Vec3>& cur,
+                                                      double threshold_norm) const {
+  // With the rotation known, x_cur · (t × R x_prev) = 0 is linear in the translation direction
+  // t: each track gives t · c_i = 0 with c_i = R x_prev × x_cur, two tracks fix t.
+  const std::size_t n = cur.size();
+  std::vector<Vec3> c(n);
+  for (std::size_t i = 0; i < n; ++i) c[i] = derotated_prev[i].cross(cur[i]);
+  // Distance of x_cur from the epipolar line t × (R x_prev) in normalized image units.
+  const auto error = [&](const Vec3& t, std::size_t i) {
+    const Vec3 line = t.cross(derotated_prev[i]);
+    const double norm = std::hypot(line.x(), line.y());
+    return norm > 1e-12 ? std::abs(line.dot(cur[i])) / norm : 0.0;
+  };
+  const auto count_inliers = [&](const Vec3& t, std::vector<uchar>* mask) {
+    std::size_t count = 0;
+    for (std::size_t i = 0; i < n; ++i) {
+      const bool in = error(t, i) <= threshold_norm;
+      count += in ? 1 : 0;
+      if (mask != nullptr) (*mask)[i] = in ? 1 : 0;
+    }
+    return count;
+  };
+
+  // Deterministic sampling: the same input gives the same tracks (reproducible runs and tests).
+  std::mt19937 rng(static_cast<std::mt19937::result_type>(n * 7919U + 17U));
+  std::uniform_int_distribution<std::size_t> pick(0, n - 1);
+  Vec3 best_t = Vec3::Zero();
+  std::size_t best = 0;
+  std::size_t iterations = static_cast<std::size_t>(std::max(1, options_.ransac_max_iterations));
+  for (std::size_t it = 0; it < iterations; ++it) {
+    const std::size_t i = pick(rng);
+    const std::size_t j = pick(rng);
+    if (i == j) continue;
+    Vec3 t = c[i].cross(c[j]);
+    if (t.norm() < 1e-12) continue;
+    t.normalize();
+    const std::size_t count = count_inliers(t, nullptr);
+    if (count > best) {
+      best = count;
+      best_t = t;
+      // Adaptive stop: enough samples to have drawn two inliers with the wanted confidence.
+      const double w = static_cast<double>(best) / static_cast<double>(n);
+      const double p_good = w * w;
+      if (p_good >= 1.0) break;
+      const double needed =
+          std::log(1.0 - options_.ransac_confidence) / std::log(1.0 - std::max(p_good, 1e-9));
+      iterations = std::min(iterations, static_cast<std::size_t>(std::ceil(needed)) + 1);
+    }
+  }
+  std::vector<uchar> mask(n, 1);
+  if (best == 0) return mask;
+  count_inliers(best_t, &mask);
+  // Refit t to all inliers (smallest singular vector of the stacked constraints) and re-gate.
+  Mat3 A = Mat3::Zero();
+  for (std::size_t i = 0; i < n; ++i) {
+    if (mask[i] != 0) A += c[i] * c[i].transpose();
+  }
+  const Eigen::SelfAdjointEigenSolver<Mat3> eig(A);
+  const Vec3 refined = eig.eigenvectors().col(0).normalized();
+  std::vector<uchar> refined_mask(n, 1);
+  if (count_inliers(refined, &refined_mask) >= best) return refined_mask;
+  return mask;
+}
+
 void FeatureTracker::detect(const cv::Mat& image, TrackedFrame& out) {
   const int free_slots = options_.max_features - static_cast<int>(tracks_.size());
   if (free_slots <= 0) return;
   const int cols = std::max(1, options_.grid_cols);
   const int rows = std::max(1, options_.grid_rows);
   const int cells = cols * rows;
-  // Each cell may hold its share of the budget; empty cells are filled first.
+  // Each cell may hold its share of the budget.
   const int per_cell = std::max(1, (options_.max_features + cells - 1) / cells);
 
   cv::Mat mask(image.size(), CV_8UC1, cv::Scalar(255));
@@ -290,49 +425,61 @@ void FeatureTracker::detect(const cv::Mat& image, TrackedFrame& out) {
     ++count[cell_of(t.px)];
   }
 
-  // Candidate corners per cell, strongest first, visiting the emptiest cells first.
-  std::vector<std::size_t> order(static_cast<std::size_t>(cells));
-  std::iota(order.begin(), order.end(), std::size_t{0});
-  std::stable_sort(order.begin(), order.end(),
-                   [&](std::size_t a, std::size_t b) { return count[a] < count[b]; });
-
-  int added = 0;
-  for (const std::size_t c : order) {
-    if (added >= free_slots) break;
-    const int want = std::min(per_cell - count[c], free_slots - added);
+  // Candidate corners of every cell that is below its share, strongest first.
+  std::vector<std::vector<cv::Point2f>> candidates(static_cast<std::size_t>(cells));
+  for (int c = 0; c < cells; ++c) {
+    const auto ci = static_cast<std::size_t>(c);
+    const int want = per_cell - count[ci];
     if (want <= 0) continue;
-    const int gx = static_cast<int>(c) % cols;
-    const int gy = static_cast<int>(c) / cols;
-    const cv::Rect cell(gx * image.cols / cols, gy * image.rows / rows,
-                        (gx + 1) * image.cols / cols - gx * image.cols / cols,
-                        (gy + 1) * image.rows / rows - gy * image.rows / rows);
+    const int gx = c % cols;
+    const int gy = c / cols;
+    const int x0 = gx * image.cols / cols;
+    const int y0 = gy * image.rows / rows;
+    const cv::Rect cell(x0, y0, (gx + 1) * image.cols / cols - x0,
+                        (gy + 1) * image.rows / rows - y0);
+    if (cv::countNonZero(mask(cell)) == 0) continue;
     std::vector<cv::KeyPoint> keypoints;
     cv::FAST(image(cell), keypoints, options_.fast_threshold, true);
+    auto& list = candidates[ci];
     if (keypoints.empty()) {
       // Low-texture cell: Shi-Tomasi finds weaker but trackable corners FAST misses.
       std::vector<cv::Point2f> corners;
       cv::goodFeaturesToTrack(image(cell), corners, want * 2, 0.01,
                               static_cast<double>(options_.min_distance_px), mask(cell));
-      for (const auto& p : corners) keypoints.emplace_back(p, 1.0f, -1.0f, 0.0f);
+      for (const auto& p : corners) {
+        list.emplace_back(p.x + static_cast<float>(x0), p.y + static_cast<float>(y0));
+      }
     } else {
       std::sort(
           keypoints.begin(), keypoints.end(),
           [](const cv::KeyPoint& a, const cv::KeyPoint& b) { return a.response > b.response; });
+      for (const auto& kp : keypoints) {
+        list.emplace_back(kp.pt.x + static_cast<float>(x0), kp.pt.y + static_cast<float>(y0));
+      }
     }
-    int taken = 0;
-    for (const auto& kp : keypoints) {
-      if (taken >= want) break;
-      const cv::Point2f p(kp.pt.x + static_cast<float>(cell.x),
-                          kp.pt.y + static_cast<float>(cell.y));
-      const int ix = cvRound(p.x);
-      const int iy = cvRound(p.y);
-      if (ix < 0 || iy < 0 || ix >= mask.cols || iy >= mask.rows) continue;
-      if (mask.at<uchar>(iy, ix) == 0) continue;
-      tracks_.push_back(Track{next_id_++, p, 1});
-      cv::circle(mask, cv::Point(ix, iy), options_.min_distance_px, cv::Scalar(0), -1);
-      ++taken;
+  }
+
+  // Fill level by level (every cell up to one feature, then two, ...) so a small budget still
+  // spreads over the whole image instead of filling the first cells.
+  std::vector<std::size_t> next(static_cast<std::size_t>(cells), 0);
+  int added = 0;
+  for (int level = 1; level <= per_cell && added < free_slots; ++level) {
+    for (std::size_t c = 0; c < candidates.size() && added < free_slots; ++c) {
+      if (count[c] >= level) continue;
+      auto& list = candidates[c];
+      while (next[c] < list.size()) {
+        const cv::Point2f p = list[next[c]++];
+        const int ix = cvRound(p.x);
+        const int iy = cvRound(p.y);
+        if (ix < 0 || iy < 0 || ix >= mask.cols || iy >= mask.rows) continue;
+        if (mask.at<uchar>(iy, ix) == 0) continue;
+        tracks_.push_back(Track{next_id_++, p, 1});
+        cv::circle(mask, cv::Point(ix, iy), options_.min_distance_px, cv::Scalar(0), -1);
+        ++count[c];
+        ++added;
+        break;
+      }
     }
-    added += taken;
   }
   out.new_features = added;
 }

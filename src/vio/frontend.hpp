@@ -27,11 +27,13 @@ struct TrackerOptions {
   double fb_threshold_px{0.5};      ///< forward-backward round-trip error to keep a track [px]
   int border_px{8};                 ///< tracks and corners closer than this to the edge are dropped
   int ransac_min_points{12};        ///< below this many tracks RANSAC is skipped (unreliable)
-  double ransac_min_motion_px{0.5};  ///< below this median motion RANSAC is skipped (degenerate)
-  double ransac_confidence{0.99};    ///< RANSAC success probability
-  bool use_clahe{true};              ///< equalize low-contrast images before tracking
-  double clahe_min_stddev{20.0};     ///< image intensity std-dev below which CLAHE is applied
-  double clahe_clip_limit{3.0};      ///< CLAHE contrast clip limit
+  double ransac_min_parallax_px{3.0};  ///< below this median parallax E is undetermined: gyro gate
+  double ransac_confidence{0.99};      ///< RANSAC success probability
+  int ransac_max_iterations{200};      ///< cap on the gyro-aided two-point RANSAC samples
+  double rotation_gate_px{3.0};   ///< no-parallax frames: max distance from the gyro prediction
+  bool use_clahe{true};           ///< equalize low-contrast images before tracking
+  double clahe_min_stddev{20.0};  ///< image intensity std-dev below which CLAHE is applied
+  double clahe_clip_limit{3.0};   ///< CLAHE contrast clip limit
 };
 
 /// One feature seen in one frame.
@@ -79,7 +81,9 @@ class FeatureTracker {
   FeatureTracker(const TrackerOptions& options, const CameraCalibration& camera);
 
   /// Tracks the previous frame's features into `gray` (CV_8UC1), rejects outliers
-  /// (forward-backward KLT check + RANSAC on the fundamental matrix of the undistorted points),
+  /// (forward-backward KLT check, then on the undistorted points: with the gyro a two-point
+  /// translation RANSAC, or a gate around the prediction when there is too little parallax;
+  /// without it five-point essential RANSAC, or a homography RANSAC on small motion),
   /// tops up new corners in empty grid cells. R_cur_prev_cam (optional, from the gyro) rotates
   /// camera-frame directions at the previous frame into the current one (d_cur = R · d_prev);
   /// it predicts positions before KLT. An empty or non-8-bit image returns an empty frame and
@@ -101,6 +105,13 @@ class FeatureTracker {
   };
 
   void detect(const cv::Mat& image, TrackedFrame& out);
+  [[nodiscard]] std::vector<uchar> epipolar_inliers(const std::vector<cv::Point2f>& prev_px,
+                                                    const std::vector<cv::Point2f>& cur_px,
+                                                    const std::optional<Mat3>& R_cur_prev_cam,
+                                                    TrackedFrame& out) const;
+  [[nodiscard]] std::vector<uchar> translation_ransac(const std::vector<Vec3>& derotated_prev,
+                                                      const std::vector<Vec3>& cur,
+                                                      double threshold_norm) const;
 
   TrackerOptions options_;
   CameraModel model_;
