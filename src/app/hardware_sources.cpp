@@ -2,6 +2,7 @@
 
 #include <fmt/format.h>
 
+#include <filesystem>
 #include <map>
 
 #include "capture/v4l2_source.hpp"
@@ -160,6 +161,46 @@ void add_imu(ServiceSources& s, const Config& c, const HardwareSourceOptions& o,
   s.imu_source_name = "bmi088_i2c";
 }
 
+// Hybrid's second camera: the configured device, or with "auto" the first detected camera that
+// is not the primary (same bus preferred). Missing is a problem, not a failure: hybrid is then
+// simply not an available mode.
+void add_secondary_camera(ServiceSources& s, const CameraConfig& c2, const std::string& primary,
+                          const HardwareSourceOptions& o, const autodetect::DetectReport* r) {
+  std::string device = c2.device;
+  if (device == "auto") {
+    if (r != nullptr) {
+      for (int pass = 0; pass < 2 && device == "auto"; ++pass) {
+        for (const auto& cam : r->cameras) {
+          if (cam.device == primary || (pass == 0 && cam.bus != c2.bus)) continue;
+          device = cam.device;
+          break;
+        }
+      }
+    }
+    if (device == "auto" && c2.bus != CameraBus::kCsi) {
+      s.problems.push_back(fmt::format(
+          "secondary_camera.device: auto found no second camera besides {} (hybrid unavailable)",
+          primary));
+      return;
+    }
+  } else if (device == primary) {
+    s.problems.push_back(fmt::format(
+        "secondary_camera.device: {} is the primary camera too (hybrid unavailable)", device));
+    return;
+  } else if (device.rfind('/', 0) == 0 &&
+             !std::filesystem::exists(o.detect.tree.host_path(device))) {
+    s.problems.push_back(
+        fmt::format("secondary_camera.device: {} not found (hybrid unavailable)", device));
+    return;
+  }
+  const std::string host =
+      device.rfind('/', 0) == 0 ? o.detect.tree.host_path(device).string() : device;
+  s.secondary_camera = o.make_camera(c2, host);
+  if (!s.secondary_camera) {
+    s.problems.push_back(fmt::format("secondary_camera {}: no source for it", device));
+  }
+}
+
 }  // namespace
 
 Result<ServiceSources> make_hardware_sources(const Config& c, HardwareSourceOptions o) {
@@ -201,6 +242,7 @@ Result<ServiceSources> make_hardware_sources(const Config& c, HardwareSourceOpti
       device.rfind('/', 0) == 0 ? o.detect.tree.host_path(device).string() : device;
   s.camera = o.make_camera(c.camera, host);
   if (!s.camera) return fail(ErrorCode::kUnavailable, "camera {}: no source for it", device);
+  if (c.secondary_camera) add_secondary_camera(s, *c.secondary_camera, device, o, r);
   std::map<std::string, hal::I2cBus*> opened;
   add_rangefinder(s, c, o, opened, clock, r);
   add_imu(s, c, o, opened, clock, r);

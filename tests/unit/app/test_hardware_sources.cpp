@@ -70,7 +70,8 @@ class HardwareSourcesTest : public ::testing::Test {
       return std::unique_ptr<hal::SerialPort>(std::move(*port));
     };
     o.make_camera = [this](const CameraConfig& c, const std::string& host) {
-      camera_host_ = host;
+      if (camera_host_.empty()) camera_host_ = host;
+      camera_hosts_.push_back(host);
       capture::V4l2Options vo;
       vo.device = host;
       vo.width = c.width;
@@ -89,7 +90,8 @@ class HardwareSourcesTest : public ::testing::Test {
   std::shared_ptr<hal::FakeV4l2Device> video_;
   std::map<std::string, std::shared_ptr<hal::FakeI2cBus>> buses_;
   std::map<std::string, int> i2c_opens_;
-  std::string camera_host_;
+  std::string camera_host_;                // the first camera made (the primary)
+  std::vector<std::string> camera_hosts_;  // every camera made, in order
 };
 
 TEST_F(HardwareSourcesTest, DetectedVl53l1xAndBmi088OnOneBusAreStartedWithTheirDrivers) {
@@ -187,6 +189,45 @@ TEST_F(HardwareSourcesTest, ExplicitTfLunaOnASerialPortStreams) {
   const auto r = s->rangefinder->latest();
   ASSERT_TRUE(r.reading.has_value());
   EXPECT_NEAR(r.reading->range_m, 1.80, 1e-6);
+}
+
+TEST_F(HardwareSourcesTest, HybridGetsTheSecondDetectedCameraAndMissingOneIsAProblem) {
+  add_uvc("video0");
+  add_uvc("video2");
+  Config c = config();
+  c.camera.device = "/dev/video2";
+  c.secondary_camera = CameraConfig{};  // device auto: any camera but the primary
+  auto s = make_hardware_sources(c, options());
+  ASSERT_TRUE(s) << s.error().message;
+  ASSERT_NE(s->secondary_camera, nullptr);
+  ASSERT_EQ(camera_hosts_.size(), 2u);
+  EXPECT_EQ(camera_hosts_[0], (root_ / "dev/video2").string());
+  EXPECT_EQ(camera_hosts_[1], (root_ / "dev/video0").string());
+
+  // Naming the primary again, or a device that is not there: no second camera, a named problem.
+  for (const char* dev : {"/dev/video2", "/dev/video7"}) {
+    c.secondary_camera->device = dev;
+    auto t = make_hardware_sources(c, options());
+    ASSERT_TRUE(t) << t.error().message;
+    EXPECT_EQ(t->secondary_camera, nullptr) << dev;
+    bool named = false;
+    for (const auto& p : t->problems) named = named || p.find("secondary_camera.device") == 0;
+    EXPECT_TRUE(named) << dev;
+  }
+}
+
+TEST_F(HardwareSourcesTest, OneCameraOnlyLeavesHybridWithoutItsSecond) {
+  add_uvc("video0");
+  Config c = config();
+  c.secondary_camera = CameraConfig{};
+  auto s = make_hardware_sources(c, options());
+  ASSERT_TRUE(s) << s.error().message;
+  EXPECT_NE(s->camera, nullptr);
+  EXPECT_EQ(s->secondary_camera, nullptr);
+  bool named = false;
+  for (const auto& p : s->problems)
+    named = named || p.find("no second camera") != std::string::npos;
+  EXPECT_TRUE(named);
 }
 
 TEST_F(HardwareSourcesTest, NoCameraIsAnErrorNamingTheField) {
