@@ -96,23 +96,55 @@ Result<Sim3> umeyama_align(const std::vector<Vec3>& source, const std::vector<Ve
   return out;
 }
 
-Result<AteResult> compute_ate(const std::vector<StampedPose>& estimate,
-                              const std::vector<StampedPose>& truth, bool with_scale) {
-  std::vector<Vec3> e;
-  std::vector<Vec3> g;
-  e.reserve(estimate.size());
-  g.reserve(truth.size());
-  for (const auto& p : estimate) e.push_back(p.T_world_body.translation());
-  for (const auto& p : truth) g.push_back(p.T_world_body.translation());
-  auto align = umeyama_align(e, g, with_scale);
-  if (!align) return tl::unexpected(align.error());
+Result<Sim3> align_position_yaw(const std::vector<Vec3>& source, const std::vector<Vec3>& target) {
+  if (source.size() != target.size()) {
+    return fail(ErrorCode::kInvalidArgument, "align: {} estimate vs {} truth points", source.size(),
+                target.size());
+  }
+  if (source.size() < 2) {
+    return fail(ErrorCode::kInvalidArgument, "align: need >= 2 point pairs, got {}", source.size());
+  }
+  Vec3 ms = Vec3::Zero();
+  Vec3 mt = Vec3::Zero();
+  for (size_t i = 0; i < source.size(); ++i) {
+    ms += source[i];
+    mt += target[i];
+  }
+  const auto n = static_cast<double>(source.size());
+  ms /= n;
+  mt /= n;
+  // Rotation about z only: maximise Σ (R_z e')·g' over the horizontal parts of the centred
+  // points, θ = atan2(Σ e'×g' (z), Σ e'·g' (xy)).
+  double sin_sum = 0.0;
+  double cos_sum = 0.0;
+  double spread = 0.0;
+  for (size_t i = 0; i < source.size(); ++i) {
+    const Vec3 e = source[i] - ms;
+    const Vec3 g = target[i] - mt;
+    sin_sum += e.x() * g.y() - e.y() * g.x();
+    cos_sum += e.x() * g.x() + e.y() * g.y();
+    spread += e.head<2>().squaredNorm();
+  }
+  if (!(spread / n > 1e-18)) {
+    return fail(ErrorCode::kInvalidArgument,
+                "align: estimate points have no horizontal extent (yaw unobservable)");
+  }
+  Sim3 out;
+  out.rotation = Eigen::AngleAxisd(std::atan2(sin_sum, cos_sum), Vec3::UnitZ()).toRotationMatrix();
+  out.translation = mt - out.rotation * ms;
+  return out;
+}
+
+namespace {
+
+AteResult ate_with(const std::vector<Vec3>& e, const std::vector<Vec3>& g, const Sim3& align) {
   AteResult r;
-  r.alignment = *align;
+  r.alignment = align;
   r.pairs = e.size();
   double sq = 0.0;
   double sum = 0.0;
   for (size_t i = 0; i < e.size(); ++i) {
-    const double err = (align->apply(e[i]) - g[i]).norm();
+    const double err = (align.apply(e[i]) - g[i]).norm();
     r.errors_m.push_back(err);
     sq += err * err;
     sum += err;
@@ -127,6 +159,35 @@ Result<AteResult> compute_ate(const std::vector<StampedPose>& estimate,
                    ? sorted[sorted.size() / 2]
                    : 0.5 * (sorted[sorted.size() / 2 - 1] + sorted[sorted.size() / 2]);
   return r;
+}
+
+void positions(const std::vector<StampedPose>& poses, std::vector<Vec3>& out) {
+  out.reserve(poses.size());
+  for (const auto& p : poses) out.push_back(p.T_world_body.translation());
+}
+
+}  // namespace
+
+Result<AteResult> compute_ate(const std::vector<StampedPose>& estimate,
+                              const std::vector<StampedPose>& truth, bool with_scale) {
+  std::vector<Vec3> e;
+  std::vector<Vec3> g;
+  positions(estimate, e);
+  positions(truth, g);
+  auto align = umeyama_align(e, g, with_scale);
+  if (!align) return tl::unexpected(align.error());
+  return ate_with(e, g, *align);
+}
+
+Result<AteResult> compute_ate_yaw(const std::vector<StampedPose>& estimate,
+                                  const std::vector<StampedPose>& truth) {
+  std::vector<Vec3> e;
+  std::vector<Vec3> g;
+  positions(estimate, e);
+  positions(truth, g);
+  auto align = align_position_yaw(e, g);
+  if (!align) return tl::unexpected(align.error());
+  return ate_with(e, g, *align);
 }
 
 RpeResult compute_rpe(const std::vector<StampedPose>& estimate,

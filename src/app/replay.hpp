@@ -54,6 +54,16 @@ struct AteResult {
 Result<AteResult> compute_ate(const std::vector<StampedPose>& estimate,
                               const std::vector<StampedPose>& truth, bool with_scale);
 
+/// Least-squares rotation about world z plus translation (4-DOF, scale 1) taking `source` onto
+/// `target`: the alignment for visual-inertial odometry, whose roll, pitch and scale are
+/// observable (gravity, IMU) and only position and yaw are not (rpg_trajectory_evaluation's
+/// "posyaw"). Errors on mismatched sizes, < 2 pairs, or no horizontal extent.
+Result<Sim3> align_position_yaw(const std::vector<Vec3>& source, const std::vector<Vec3>& target);
+
+/// ATE over paired poses after position+yaw (4-DOF) alignment.
+Result<AteResult> compute_ate_yaw(const std::vector<StampedPose>& estimate,
+                                  const std::vector<StampedPose>& truth);
+
 /// Relative pose error over one segment length.
 struct RpeResult {
   double segment_m{0.0};           ///< travelled ground-truth distance per segment [m]
