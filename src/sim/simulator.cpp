@@ -16,7 +16,8 @@ constexpr uint64_t kStreamImage = 1000;
 
 bool is_builtin(const std::string& name) {
   return name == "hover" || name == "straight" || name == "figure8" || name == "yaw_spin" ||
-         name == "aggressive" || name == "hover_square" || name == "corridor_run";
+         name == "aggressive" || name == "hover_square" || name == "corridor_run" ||
+         name == "survey";
 }
 
 Status range_check(const char* field, double value, double lo, double hi, const char* unit) {
@@ -35,7 +36,7 @@ Status validate(const SimOptions& o) {
     return fail(
         ErrorCode::kInvalidArgument,
         "trajectory: unknown '{}' "
-        "(hover|straight|figure8|yaw_spin|aggressive|hover_square|corridor_run|file:<path>)",
+        "(hover|straight|figure8|survey|yaw_spin|aggressive|hover_square|corridor_run|file:<path>)",
         o.trajectory);
   }
   if (auto s = range_check("duration_s", o.duration_s, 0.001, 3600.0, "s"); !s) return s;

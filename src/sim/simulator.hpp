@@ -43,15 +43,14 @@ namespace vn::sim {
 
 /// Everything a simulation run depends on; same options (seed included) → identical output.
 struct SimOptions {
-  uint64_t seed{1};  ///< seeds IMU, range and image noise streams
-  std::string trajectory{
-      "figure8"};  ///< hover|straight|figure8|yaw_spin|aggressive|hover_square|corridor_run|file:<path>
-  double duration_s{20.0};     ///< run length [s] (file trajectories: clipped to the file)
-  double height_m{1.5};        ///< nominal height above ground [m], 0.3..10
-  double speed_m_s{1.0};       ///< peak horizontal speed [m/s], 0..5
-  double yaw_rate_rad_s{1.0};  ///< yaw_spin rate / aggressive peak yaw rate [rad/s], |.|<=4
-  double camera_fps{30.0};     ///< frame rate [Hz]
-  CameraIntrinsics camera;     ///< intrinsics and radtan distortion
+  uint64_t seed{1};                   ///< seeds IMU, range and image noise streams
+  std::string trajectory{"figure8"};  ///< built-in name (make_builtin_trajectory) or file:<path>
+  double duration_s{20.0};            ///< run length [s] (file trajectories: clipped to the file)
+  double height_m{1.5};               ///< nominal height above ground [m], 0.3..10
+  double speed_m_s{1.0};              ///< peak horizontal speed [m/s], 0..5
+  double yaw_rate_rad_s{1.0};         ///< yaw_spin rate / aggressive peak yaw rate [rad/s], |.|<=4
+  double camera_fps{30.0};            ///< frame rate [Hz]
+  CameraIntrinsics camera;            ///< intrinsics and radtan distortion
   Iso3 T_body_cam{default_T_body_cam()};  ///< camera mount; default looks down, top = nose
   double imu_rate_hz{400.0};              ///< IMU rate [Hz], 200..1000
   double timeshift_cam_imu_s{0.0};        ///< Kalibr convention: t_imu = t_cam + shift [s]

@@ -313,6 +313,14 @@ Result<std::shared_ptr<const Trajectory>> make_builtin_trajectory(const std::str
     c.axes[1] = {{0.5 * a, 2.0 * w, 0.0}};
     c.axes[2] = {{0.05 * h, w, 0.5}};
     yaw = [w](double t) { return 0.5 * std::sin(w * t); };
+  } else if (name == "survey") {
+    // figure8's path while the height sweeps h/3 .. 5h/3 (1–5 m for h = 3) over 63 s.
+    const double a = std::max(1.5, 2.0 * speed);
+    const double w = speed / (a * std::sqrt(2.0));
+    c.axes[0] = {{a, w, 0.0}};
+    c.axes[1] = {{0.5 * a, 2.0 * w, 0.0}};
+    c.axes[2] = {{-2.0 * h / 3.0, 0.1, 0.5 * std::numbers::pi}};
+    yaw = [w](double t) { return 0.5 * std::sin(w * t); };
   } else if (name == "yaw_spin") {
     c.axes[0] = {{0.1, 0.29, 0.0}};
     c.axes[1] = {{0.1, 0.21, 1.3}};
@@ -333,7 +341,7 @@ Result<std::shared_ptr<const Trajectory>> make_builtin_trajectory(const std::str
     return fail(
         ErrorCode::kInvalidArgument,
         "trajectory: unknown '{}' "
-        "(hover|straight|figure8|yaw_spin|aggressive|hover_square|corridor_run|file:<path>)",
+        "(hover|straight|figure8|survey|yaw_spin|aggressive|hover_square|corridor_run|file:<path>)",
         name);
   }
   return std::shared_ptr<const Trajectory>(std::make_shared<AnalyticTrajectory>(c, yaw));

@@ -56,9 +56,11 @@ class Trajectory {
 /// Quadrotor attitude: body z along the thrust (a − g), heading yaw [rad] about world z.
 Mat3 tilt_attitude(const Vec3& accel_world, double yaw_rad);
 
-/// A named built-in trajectory: hover, straight, figure8, yaw_spin, aggressive, hover_square,
-/// corridor_run.
+/// A named built-in trajectory: hover, straight, figure8, survey, yaw_spin, aggressive,
+/// hover_square, corridor_run.
 ///
+/// survey: figure8's horizontal path and yaw while the height sweeps from h/3 up to 5h/3 and back
+/// (h = height_m; 1–5 m for 3 m) with a 63 s period, starting at the bottom.
 /// hover_square (the VIO hover test): 2 s at rest at 0.3 m, climb to height_m in 6 s, hover 60 s
 /// with ±2.5 cm seeded jitter, fly a 10 m square (x in [−10, 0], y in [−5, 5]: from (0, 0) to
 /// (0, 5), (−10, 5), (−10, −5), (0, −5), back to (0, 0); 1 s stop at each corner, each leg a C3
