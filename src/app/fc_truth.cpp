@@ -44,7 +44,7 @@ class FcTruthCamera final : public capture::CameraSource {
   }
   Result<std::optional<Frame>> next(int timeout_ms) override {
     const int64_t now = clock_.now_ns();
-    if (now >= next_ask_ns_ && !tracker_.has_sim_state()) {
+    if (now >= next_ask_ns_ && !tracker_.has_true_state()) {
       if (ask_) ask_();  // the autopilot may have booted after us: keep asking until it streams
       next_ask_ns_ = now + 2 * kNsPerSec;
     }
@@ -98,26 +98,44 @@ class FcTruthCamera final : public capture::CameraSource {
 
 }  // namespace
 
-void FcPoseTracker::on_sim_state(const mavlink::SimState& m, int64_t t_rx_ns) {
-  std::lock_guard lock(mutex_);
-  const double lat = m.lat_int_degE7 != 0 ? m.lat_int_degE7 * 1e-7 : static_cast<double>(m.lat_deg);
-  const double lon = m.lon_int_degE7 != 0 ? m.lon_int_degE7 * 1e-7 : static_cast<double>(m.lon_deg);
-  if (!origin_deg_) origin_deg_ = std::make_pair(lat, lon);
+void FcPoseTracker::set_true_state(double lat_deg, double lon_deg, double alt_msl_m,
+                                   const Quat& q_ned_frd, const Vec3& v_ned_m_s,
+                                   const Vec3& omega_frd_rad_s, int64_t t_rx_ns) {
+  if (!origin_deg_) origin_deg_ = std::make_pair(lat_deg, lon_deg);
   const double lat0 = origin_deg_->first * M_PI / 180.0;
-  const Vec3 p_ned((lat - origin_deg_->first) * M_PI / 180.0 * kEarthRadiusM,
-                   (lon - origin_deg_->second) * M_PI / 180.0 * kEarthRadiusM * std::cos(lat0),
-                   home_alt_m_ ? -(static_cast<double>(m.alt_m) - *home_alt_m_) : 0.0);
-  const Quat q_ned_frd(m.q1, m.q2, m.q3, m.q4);
-  if (q_ned_frd.norm() < 0.5) return;  // an all-zero quaternion: no attitude
+  const Vec3 p_ned((lat_deg - origin_deg_->first) * M_PI / 180.0 * kEarthRadiusM,
+                   (lon_deg - origin_deg_->second) * M_PI / 180.0 * kEarthRadiusM * std::cos(lat0),
+                   home_alt_m_ ? -(alt_msl_m - *home_alt_m_) : 0.0);
   const Mat3& d = flip_yz();
   p_world_m_ = d * p_ned;
-  v_world_m_s_ = d * Vec3(m.vn_m_s, m.ve_m_s, m.vd_m_s);
+  v_world_m_s_ = d * v_ned_m_s;
   R_world_body_ = d * q_ned_frd.normalized().toRotationMatrix() * d;
-  omega_body_rad_s_ = d * Vec3(m.xgyro_rad_s, m.ygyro_rad_s, m.zgyro_rad_s);
+  omega_body_rad_s_ = d * omega_frd_rad_s;
   have_position_ = home_alt_m_.has_value();
   have_attitude_ = true;
-  sim_state_ = true;
+  true_state_ = true;
   t_ns_ = t_rx_ns;
+}
+
+void FcPoseTracker::on_sim_state(const mavlink::SimState& m, int64_t t_rx_ns) {
+  std::lock_guard lock(mutex_);
+  const Quat q_ned_frd(m.q1, m.q2, m.q3, m.q4);
+  if (q_ned_frd.norm() < 0.5) return;  // an all-zero quaternion: no attitude
+  const double lat = m.lat_int_degE7 != 0 ? m.lat_int_degE7 * 1e-7 : static_cast<double>(m.lat_deg);
+  const double lon = m.lon_int_degE7 != 0 ? m.lon_int_degE7 * 1e-7 : static_cast<double>(m.lon_deg);
+  set_true_state(lat, lon, static_cast<double>(m.alt_m), q_ned_frd,
+                 Vec3(m.vn_m_s, m.ve_m_s, m.vd_m_s),
+                 Vec3(m.xgyro_rad_s, m.ygyro_rad_s, m.zgyro_rad_s), t_rx_ns);
+}
+
+void FcPoseTracker::on_hil_state_quaternion(const mavlink::HilStateQuaternion& m, int64_t t_rx_ns) {
+  std::lock_guard lock(mutex_);
+  const auto& q = m.attitude_quaternion;
+  const Quat q_ned_frd(q[0], q[1], q[2], q[3]);
+  if (q_ned_frd.norm() < 0.5) return;
+  set_true_state(m.lat_degE7 * 1e-7, m.lon_degE7 * 1e-7, m.alt_mm / 1000.0, q_ned_frd,
+                 Vec3(m.vx_cm_s, m.vy_cm_s, m.vz_cm_s) / 100.0,
+                 Vec3(m.rollspeed_rad_s, m.pitchspeed_rad_s, m.yawspeed_rad_s), t_rx_ns);
 }
 
 void FcPoseTracker::on_global_position(const mavlink::GlobalPositionInt& m, int64_t) {
@@ -127,7 +145,7 @@ void FcPoseTracker::on_global_position(const mavlink::GlobalPositionInt& m, int6
 
 void FcPoseTracker::on_local_position(const mavlink::LocalPositionNed& m, int64_t t_rx_ns) {
   std::lock_guard lock(mutex_);
-  if (sim_state_) return;  // SIM_STATE is the truth; the EKF's estimate is only the fallback
+  if (true_state_) return;  // the simulator's truth wins; the EKF's estimate is the fallback
   const Mat3& d = flip_yz();
   p_world_m_ = d * Vec3(m.x_m, m.y_m, m.z_m);
   v_world_m_s_ = d * Vec3(m.vx_m_s, m.vy_m_s, m.vz_m_s);
@@ -137,7 +155,7 @@ void FcPoseTracker::on_local_position(const mavlink::LocalPositionNed& m, int64_
 
 void FcPoseTracker::on_attitude(const mavlink::Attitude& m, int64_t t_rx_ns) {
   std::lock_guard lock(mutex_);
-  if (sim_state_) return;
+  if (true_state_) return;
   const Mat3& d = flip_yz();
   R_world_body_ = d * rotation_from_euler_zyx(m.roll_rad, m.pitch_rad, m.yaw_rad) * d;
   omega_body_rad_s_ = d * Vec3(m.rollspeed_rad_s, m.pitchspeed_rad_s, m.yawspeed_rad_s);
@@ -164,9 +182,9 @@ std::optional<sim::GroundTruth> FcPoseTracker::truth_at(int64_t t_ns, int64_t ma
   return g;
 }
 
-bool FcPoseTracker::has_sim_state() const {
+bool FcPoseTracker::has_true_state() const {
   std::lock_guard lock(mutex_);
-  return sim_state_;
+  return true_state_;
 }
 
 mavlink::CommandLong message_interval_request(uint8_t target_system, uint8_t target_component,
@@ -203,8 +221,12 @@ SourcesFactory FcTruthWorld::sources_factory() {
     const auto target_comp = static_cast<uint8_t>(config.mavlink.fc_component_id);
     auto ask = [router, target_sys, target_comp, o = options_] {
       if (*router == nullptr) return;
+      // Both truth streams are asked for; each SITL accepts its own (ArduPilot SIM_STATE, PX4
+      // GROUND_TRUTH = HIL_STATE_QUATERNION) and refuses the other.
       (*router)->send(message_interval_request(target_sys, target_comp, mavlink::SimState::kId,
                                                o.pose_rate_hz));
+      (*router)->send(message_interval_request(target_sys, target_comp,
+                                               mavlink::HilStateQuaternion::kId, o.pose_rate_hz));
       (*router)->send(
           message_interval_request(target_sys, target_comp, mavlink::RawImu::kId, o.imu_rate_hz));
       (*router)->send(
@@ -230,6 +252,10 @@ SourcesFactory FcTruthWorld::sources_factory() {
       r.subscribe<mavlink::SimState>(
           [this](const mavlink::SimState& m, const mavlink::RxMeta& meta) {
             tracker_.on_sim_state(m, meta.t_rx_ns);
+          });
+      r.subscribe<mavlink::HilStateQuaternion>(
+          [this](const mavlink::HilStateQuaternion& m, const mavlink::RxMeta& meta) {
+            tracker_.on_hil_state_quaternion(m, meta.t_rx_ns);
           });
       r.subscribe<mavlink::GlobalPositionInt>(
           [this](const mavlink::GlobalPositionInt& m, const mavlink::RxMeta& meta) {

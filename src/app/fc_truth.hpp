@@ -1,7 +1,8 @@
 #pragma once
 // Autopilot in the loop (issue 7 item 7, `vision-nav sim --truth-from-fc`): the simulator renders
 // the camera (and the rangefinder) along the pose an external autopilot reports — SIM_STATE (id
-// 108, ArduPilot SITL's true state, asked for with MAV_CMD_SET_MESSAGE_INTERVAL), else
+// 108, ArduPilot SITL's true state, asked for with MAV_CMD_SET_MESSAGE_INTERVAL) or PX4 SITL's
+// HIL_STATE_QUATERNION (id 115, its GROUND_TRUTH stream), else
 // LOCAL_POSITION_NED + ATTITUDE — so ArduPilot or PX4 SITL can fly GPS-denied on our own flow.
 // The IMU is the autopilot's RAW_IMU, as on a real vehicle.
 
@@ -26,6 +27,9 @@ class FcPoseTracker {
  public:
   /// SIM_STATE received at local `t_rx_ns`: attitude, body rates, NED velocity, lat/lon/alt.
   void on_sim_state(const mavlink::SimState& m, int64_t t_rx_ns);
+  /// HIL_STATE_QUATERNION (id 115, PX4 SITL's GROUND_TRUTH stream, asked for the same way):
+  /// quaternion, body rates, lat/lon degE7, MSL altitude mm, NED velocity cm/s.
+  void on_hil_state_quaternion(const mavlink::HilStateQuaternion& m, int64_t t_rx_ns);
   /// GLOBAL_POSITION_INT: gives the home (ground) altitude, alt − relative_alt.
   void on_global_position(const mavlink::GlobalPositionInt& m, int64_t t_rx_ns);
   /// LOCAL_POSITION_NED (fallback when no SIM_STATE comes): position about the EKF origin.
@@ -36,10 +40,13 @@ class FcPoseTracker {
   /// `max_age_ns`); nullopt before a full pose (position, attitude, ground height) is known.
   [[nodiscard]] std::optional<sim::GroundTruth> truth_at(int64_t t_ns,
                                                          int64_t max_age_ns = kNsPerSec / 2) const;
-  /// True once SIM_STATE arrived (no need to keep asking for it).
-  [[nodiscard]] bool has_sim_state() const;
+  /// True once SIM_STATE or HIL_STATE_QUATERNION arrived (no need to keep asking for it).
+  [[nodiscard]] bool has_true_state() const;
 
  private:
+  // Stores a simulator truth sample (NED / FRD); mutex_ held.
+  void set_true_state(double lat_deg, double lon_deg, double alt_msl_m, const Quat& q_ned_frd,
+                      const Vec3& v_ned_m_s, const Vec3& omega_frd_rad_s, int64_t t_rx_ns);
   mutable std::mutex mutex_;
   std::optional<int64_t> t_ns_;  // local time of the newest pose
   Vec3 p_world_m_{Vec3::Zero()};
@@ -48,7 +55,7 @@ class FcPoseTracker {
   Vec3 omega_body_rad_s_{Vec3::Zero()};
   bool have_position_{false};
   bool have_attitude_{false};
-  bool sim_state_{false};
+  bool true_state_{false};  // a simulator truth stream (SIM_STATE or HIL_STATE_QUATERNION) arrived
   std::optional<double> home_alt_m_;  // ground altitude (MSL) from GLOBAL_POSITION_INT
   std::optional<std::pair<double, double>> origin_deg_;  // lat/lon of the first SIM_STATE
 };

@@ -207,6 +207,33 @@ void SimFc::step(int64_t now_ns) {
     send(ss);
     next_sim_state_ns_ = now_ns + period_ns(sim_state_hz);
   }
+  if (hil_state_rate_hz_ > 0.0 && now_ns >= next_hil_state_ns_) {
+    // PX4 SITL's GROUND_TRUTH stream: HIL_STATE_QUATERNION from the simulator's *_groundtruth
+    // topics (streams/GROUND_TRUTH.hpp): quaternion w,x,y,z, body rates, lat/lon degE7, MSL alt
+    // mm, NED velocity cm/s.
+    const Vec3& p = pose.position_frd_m;
+    const Vec3& v = pose.velocity_frd_m_s;
+    const double lat0 = options_.home_lat_degE7 * 1e-7 * M_PI / 180.0;
+    const Vec3 rate = d * truth->gyro_body_rad_s;
+    HilStateQuaternion hs;
+    hs.time_usec = static_cast<uint64_t>(fc_time_ns(now_ns) / 1000);
+    hs.attitude_quaternion = {
+        static_cast<float>(pose.q_frd_body.w()), static_cast<float>(pose.q_frd_body.x()),
+        static_cast<float>(pose.q_frd_body.y()), static_cast<float>(pose.q_frd_body.z())};
+    hs.rollspeed_rad_s = static_cast<float>(rate.x());
+    hs.pitchspeed_rad_s = static_cast<float>(rate.y());
+    hs.yawspeed_rad_s = static_cast<float>(rate.z());
+    hs.lat_degE7 =
+        options_.home_lat_degE7 + sat<int32_t>(p.x() / kEarthRadiusM * 180.0 / M_PI * 1e7);
+    hs.lon_degE7 = options_.home_lon_degE7 +
+                   sat<int32_t>(p.y() / (kEarthRadiusM * std::cos(lat0)) * 180.0 / M_PI * 1e7);
+    hs.alt_mm = sat<int32_t>(options_.home_alt_mm - p.z() * 1000.0);
+    hs.vx_cm_s = sat<int16_t>(v.x() * 100.0);
+    hs.vy_cm_s = sat<int16_t>(v.y() * 100.0);
+    hs.vz_cm_s = sat<int16_t>(v.z() * 100.0);
+    send(hs);
+    next_hil_state_ns_ = now_ns + period_ns(hil_state_rate_hz_);
+  }
 }
 
 void SimFc::handle(const Frame& f, const Message& msg, int64_t now_ns) {
@@ -226,15 +253,21 @@ void SimFc::handle(const Frame& f, const Message& msg, int64_t now_ns) {
     pv.param_count = static_cast<uint16_t>(params_.size());
     send(pv);
   } else if (const auto* cl = std::get_if<CommandLong>(&msg)) {
-    // MAV_CMD_SET_MESSAGE_INTERVAL (511): only SIM_STATE is on request here, as in SITL.
+    // MAV_CMD_SET_MESSAGE_INTERVAL (511): only the true state is on request here, as in SITL:
+    // SIM_STATE from ArduPilot, HIL_STATE_QUATERNION (GROUND_TRUTH) from PX4.
     constexpr uint16_t kSetMessageInterval = 511;
     if (cl->command != kSetMessageInterval) return;
     CommandAck ack;
     ack.command = cl->command;
     ack.target_system = f.sysid;
     ack.target_component = f.compid;
-    if (static_cast<uint32_t>(cl->param1) == SimState::kId) {
-      sim_state_rate_hz_ = cl->param2 > 0.0f ? 1e6 / static_cast<double>(cl->param2) : 0.0;
+    const double hz = cl->param2 > 0.0f ? 1e6 / static_cast<double>(cl->param2) : 0.0;
+    const auto id = static_cast<uint32_t>(cl->param1);
+    if (id == SimState::kId && options_.firmware == Firmware::kArduPilot) {
+      sim_state_rate_hz_ = hz;
+      ack.result = MAV_RESULT_ACCEPTED;
+    } else if (id == HilStateQuaternion::kId && options_.firmware == Firmware::kPx4) {
+      hil_state_rate_hz_ = hz;
       ack.result = MAV_RESULT_ACCEPTED;
     } else {
       ack.result = 3;  // MAV_RESULT_UNSUPPORTED

@@ -115,6 +115,8 @@ class SimFc {
   int64_t next_distance_ns_{0};
   int64_t next_sim_state_ns_{0};
   double sim_state_rate_hz_{0.0};
+  int64_t next_hil_state_ns_{0};
+  double hil_state_rate_hz_{0.0};  // PX4's GROUND_TRUTH stream, on request
   bool distance_sensor_on_{true};
   std::map<std::string, std::pair<double, uint8_t>> params_;
   std::deque<SimFcReceived> received_;  // bounded by max_received: a long run must not grow

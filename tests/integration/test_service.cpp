@@ -420,8 +420,9 @@ TEST(ServiceOnSimulator, FcRelayedRangefinderScalesFlowAndItsSilenceFlipsToDegra
   std::filesystem::remove_all(dir);
 }
 
-TEST(ServiceOnSimulator, TruthFromFcRendersAlongTheAutopilotsReportedPose) {
-  // The "SITL": a simulated FC flying a figure-eight, which sends SIM_STATE only when asked.
+// The "SITL": a simulated FC flying a figure-eight, which sends its true state only when asked
+// (ArduPilot SIM_STATE, PX4 HIL_STATE_QUATERNION); vision-nav renders along it and flies on it.
+void fly_on_the_fcs_true_state(Firmware firmware) {
   SimWorldOptions wo;
   wo.sim.trajectory = "figure8";
   wo.sim.duration_s = 60.0;
@@ -435,7 +436,7 @@ TEST(ServiceOnSimulator, TruthFromFcRendersAlongTheAutopilotsReportedPose) {
   auto sitl_world = SimWorld::create(wo);
   ASSERT_TRUE(sitl_world) << sitl_world.error().message;
   mavlink::SimFcOptions fo;
-  fo.firmware = Firmware::kArduPilot;
+  fo.firmware = firmware;
   fo.imu_rate_hz = 200.0;
   auto sitl = SimFcRig::start(fo, **sitl_world);
   ASSERT_TRUE(sitl) << sitl.error().message;
@@ -449,6 +450,7 @@ TEST(ServiceOnSimulator, TruthFromFcRendersAlongTheAutopilotsReportedPose) {
   o.http_port = 0;
   o.data_dir = temp_dir();
   o.config.mode = Mode::kOpticalFlow;
+  o.config.firmware = firmware;
   SimServiceCallbacks cb;
   cb.status = [](const SimStatus& st) { std::printf("%s\n", format_status(st).c_str()); };
   auto summary = run_sim_service(o, cb);
@@ -458,11 +460,12 @@ TEST(ServiceOnSimulator, TruthFromFcRendersAlongTheAutopilotsReportedPose) {
   std::printf("truth-from-fc: %lld valid flow outputs, velocity RMS %.4f m/s vs the FC's state\n",
               static_cast<long long>(summary->valid_flow_outputs),
               summary->velocity_rms_m_s.value_or(-1.0));
-  // It asked for SIM_STATE with MAV_CMD_SET_MESSAGE_INTERVAL, and flew on it.
+  // It asked for the true state with MAV_CMD_SET_MESSAGE_INTERVAL, and flew on it.
+  const uint32_t truth_id =
+      firmware == Firmware::kPx4 ? mavlink::HilStateQuaternion::kId : mavlink::SimState::kId;
   bool asked = false;
   for (const auto& [frame, cmd] : (*sitl)->fc().received_of<mavlink::CommandLong>()) {
-    asked = asked ||
-            (cmd.command == 511 && static_cast<uint32_t>(cmd.param1) == mavlink::SimState::kId);
+    asked = asked || (cmd.command == 511 && static_cast<uint32_t>(cmd.param1) == truth_id);
   }
   EXPECT_TRUE(asked);
   EXPECT_GT(summary->valid_flow_outputs, 40);
@@ -474,7 +477,10 @@ TEST(ServiceOnSimulator, TruthFromFcRendersAlongTheAutopilotsReportedPose) {
   // And the FC got the flow.
   int flows = 0;
   for (const auto& r : (*sitl)->fc().received()) {
-    flows += std::holds_alternative<mavlink::OpticalFlow>(r.msg) ? 1 : 0;
+    flows += std::holds_alternative<mavlink::OpticalFlow>(r.msg) ||
+                     std::holds_alternative<mavlink::OpticalFlowRad>(r.msg)
+                 ? 1
+                 : 0;
   }
   std::printf("truth-from-fc: %d OPTICAL_FLOW at the FC of %lld outputs\n", flows,
               static_cast<long long>(summary->outputs));
@@ -484,6 +490,14 @@ TEST(ServiceOnSimulator, TruthFromFcRendersAlongTheAutopilotsReportedPose) {
   // rest refused stale_sample, one or two frame periods late).
   EXPECT_GE(flows, summary->outputs * 9 / 10);
   std::filesystem::remove_all(o.data_dir);
+}
+
+TEST(ServiceOnSimulator, TruthFromFcRendersAlongArduPilotsSimState) {
+  fly_on_the_fcs_true_state(Firmware::kArduPilot);
+}
+
+TEST(ServiceOnSimulator, TruthFromFcRendersAlongPx4sGroundTruthStream) {
+  fly_on_the_fcs_true_state(Firmware::kPx4);
 }
 
 }  // namespace

@@ -213,6 +213,24 @@ constexpr FieldInfo kTimesyncFields[] = {
     {"target_system", "target_system", "uint8_t", FieldType::kU8, 0, 16, true, ""},
     {"target_component", "target_component", "uint8_t", FieldType::kU8, 0, 17, true, ""},
 };
+constexpr FieldInfo kHilStateQuaternionFields[] = {
+    {"time_usec", "time_usec", "uint64_t", FieldType::kU64, 0, 0, false, "us"},
+    {"attitude_quaternion", "attitude_quaternion", "float", FieldType::kF32, 4, 8, false, ""},
+    {"rollspeed", "rollspeed_rad_s", "float", FieldType::kF32, 0, 24, false, "rad/s"},
+    {"pitchspeed", "pitchspeed_rad_s", "float", FieldType::kF32, 0, 28, false, "rad/s"},
+    {"yawspeed", "yawspeed_rad_s", "float", FieldType::kF32, 0, 32, false, "rad/s"},
+    {"lat", "lat_degE7", "int32_t", FieldType::kI32, 0, 36, false, "degE7"},
+    {"lon", "lon_degE7", "int32_t", FieldType::kI32, 0, 40, false, "degE7"},
+    {"alt", "alt_mm", "int32_t", FieldType::kI32, 0, 44, false, "mm"},
+    {"vx", "vx_cm_s", "int16_t", FieldType::kI16, 0, 48, false, "cm/s"},
+    {"vy", "vy_cm_s", "int16_t", FieldType::kI16, 0, 50, false, "cm/s"},
+    {"vz", "vz_cm_s", "int16_t", FieldType::kI16, 0, 52, false, "cm/s"},
+    {"ind_airspeed", "ind_airspeed_cm_s", "uint16_t", FieldType::kU16, 0, 54, false, "cm/s"},
+    {"true_airspeed", "true_airspeed_cm_s", "uint16_t", FieldType::kU16, 0, 56, false, "cm/s"},
+    {"xacc", "xacc_mG", "int16_t", FieldType::kI16, 0, 58, false, "mG"},
+    {"yacc", "yacc_mG", "int16_t", FieldType::kI16, 0, 60, false, "mG"},
+    {"zacc", "zacc_mG", "int16_t", FieldType::kI16, 0, 62, false, "mG"},
+};
 constexpr FieldInfo kScaledImu2Fields[] = {
     {"time_boot_ms", "time_boot_ms", "uint32_t", FieldType::kU32, 0, 0, false, "ms"},
     {"xacc", "xacc_mG", "int16_t", FieldType::kI16, 0, 4, false, "mG"},
@@ -296,6 +314,7 @@ constexpr MessageInfo kInfos[] = {
     {"OPTICAL_FLOW_RAD", kOpticalFlowRadFields, 106, 138, 44, 44},
     {"SIM_STATE", kSimStateFields, 108, 32, 84, 92},
     {"TIMESYNC", kTimesyncFields, 111, 34, 16, 18},
+    {"HIL_STATE_QUATERNION", kHilStateQuaternionFields, 115, 4, 64, 64},
     {"SCALED_IMU2", kScaledImu2Fields, 116, 76, 22, 24},
     {"DISTANCE_SENSOR", kDistanceSensorFields, 132, 85, 14, 39},
     {"EKF_STATUS_REPORT", kEkfStatusReportFields, 193, 71, 22, 26},
@@ -868,6 +887,45 @@ void decode_payload(const PayloadBuffer& in, Timesync& m) {
   wire::get(in.data() + 17, m.target_component);
 }
 
+size_t encode_payload(const HilStateQuaternion& m, PayloadBuffer& out) {
+  out.fill(0);
+  wire::put(out.data() + 0, m.time_usec);
+  wire::put(out.data() + 8, m.attitude_quaternion);
+  wire::put(out.data() + 24, m.rollspeed_rad_s);
+  wire::put(out.data() + 28, m.pitchspeed_rad_s);
+  wire::put(out.data() + 32, m.yawspeed_rad_s);
+  wire::put(out.data() + 36, m.lat_degE7);
+  wire::put(out.data() + 40, m.lon_degE7);
+  wire::put(out.data() + 44, m.alt_mm);
+  wire::put(out.data() + 48, m.vx_cm_s);
+  wire::put(out.data() + 50, m.vy_cm_s);
+  wire::put(out.data() + 52, m.vz_cm_s);
+  wire::put(out.data() + 54, m.ind_airspeed_cm_s);
+  wire::put(out.data() + 56, m.true_airspeed_cm_s);
+  wire::put(out.data() + 58, m.xacc_mG);
+  wire::put(out.data() + 60, m.yacc_mG);
+  wire::put(out.data() + 62, m.zacc_mG);
+  return HilStateQuaternion::kMaxLen;
+}
+void decode_payload(const PayloadBuffer& in, HilStateQuaternion& m) {
+  wire::get(in.data() + 0, m.time_usec);
+  wire::get(in.data() + 8, m.attitude_quaternion);
+  wire::get(in.data() + 24, m.rollspeed_rad_s);
+  wire::get(in.data() + 28, m.pitchspeed_rad_s);
+  wire::get(in.data() + 32, m.yawspeed_rad_s);
+  wire::get(in.data() + 36, m.lat_degE7);
+  wire::get(in.data() + 40, m.lon_degE7);
+  wire::get(in.data() + 44, m.alt_mm);
+  wire::get(in.data() + 48, m.vx_cm_s);
+  wire::get(in.data() + 50, m.vy_cm_s);
+  wire::get(in.data() + 52, m.vz_cm_s);
+  wire::get(in.data() + 54, m.ind_airspeed_cm_s);
+  wire::get(in.data() + 56, m.true_airspeed_cm_s);
+  wire::get(in.data() + 58, m.xacc_mG);
+  wire::get(in.data() + 60, m.yacc_mG);
+  wire::get(in.data() + 62, m.zacc_mG);
+}
+
 size_t encode_payload(const ScaledImu2& m, PayloadBuffer& out) {
   out.fill(0);
   wire::put(out.data() + 0, m.time_boot_ms);
@@ -1106,6 +1164,11 @@ std::optional<Message> decode_message(uint32_t id, const PayloadBuffer& payload)
     }
     case Timesync::kId: {
       Timesync m;
+      decode_payload(payload, m);
+      return Message{m};
+    }
+    case HilStateQuaternion::kId: {
+      HilStateQuaternion m;
       decode_payload(payload, m);
       return Message{m};
     }

@@ -1278,6 +1278,79 @@ void for_each_field(Timesync& m, F&& f) {
   f(info.fields[3], m.target_component);
 }
 
+/// HIL_STATE_QUATERNION (id 115).
+struct HilStateQuaternion {
+  static constexpr uint32_t kId = 115;
+  static constexpr std::string_view kName = "HIL_STATE_QUATERNION";
+  static constexpr uint8_t kCrcExtra = 4;
+  static constexpr uint8_t kMinLen = 64;
+  static constexpr uint8_t kMaxLen = 64;
+  uint64_t time_usec{
+      0};  ///< [us] Timestamp (UNIX Epoch time or time since system boot). The receiving ...
+  std::array<float, 4> attitude_quaternion{};  ///< Vehicle attitude expressed as normalized
+                                               ///< quaternion in w, x, y, z ...
+  float rollspeed_rad_s{0};                    ///< [rad/s] Body frame roll / phi angular speed
+  float pitchspeed_rad_s{0};                   ///< [rad/s] Body frame pitch / theta angular speed
+  float yawspeed_rad_s{0};                     ///< [rad/s] Body frame yaw / psi angular speed
+  int32_t lat_degE7{0};                        ///< [degE7] Latitude
+  int32_t lon_degE7{0};                        ///< [degE7] Longitude
+  int32_t alt_mm{0};                           ///< [mm] Altitude
+  int16_t vx_cm_s{0};                          ///< [cm/s] Ground X Speed (Latitude)
+  int16_t vy_cm_s{0};                          ///< [cm/s] Ground Y Speed (Longitude)
+  int16_t vz_cm_s{0};                          ///< [cm/s] Ground Z Speed (Altitude)
+  uint16_t ind_airspeed_cm_s{0};               ///< [cm/s] Indicated airspeed
+  uint16_t true_airspeed_cm_s{0};              ///< [cm/s] True airspeed
+  int16_t xacc_mG{0};                          ///< [mG] X acceleration
+  int16_t yacc_mG{0};                          ///< [mG] Y acceleration
+  int16_t zacc_mG{0};                          ///< [mG] Z acceleration
+};
+/// Writes the full payload of HIL_STATE_QUATERNION (untruncated); returns kMaxLen.
+size_t encode_payload(const HilStateQuaternion& m, PayloadBuffer& out);
+/// Reads HIL_STATE_QUATERNION from a zero-filled payload buffer.
+void decode_payload(const PayloadBuffer& in, HilStateQuaternion& m);
+/// Calls f(FieldInfo, member) for every field in wire order.
+template <class F>
+void for_each_field(const HilStateQuaternion& m, F&& f) {
+  const MessageInfo& info = *find_message_info(HilStateQuaternion::kId);
+  f(info.fields[0], m.time_usec);
+  f(info.fields[1], m.attitude_quaternion);
+  f(info.fields[2], m.rollspeed_rad_s);
+  f(info.fields[3], m.pitchspeed_rad_s);
+  f(info.fields[4], m.yawspeed_rad_s);
+  f(info.fields[5], m.lat_degE7);
+  f(info.fields[6], m.lon_degE7);
+  f(info.fields[7], m.alt_mm);
+  f(info.fields[8], m.vx_cm_s);
+  f(info.fields[9], m.vy_cm_s);
+  f(info.fields[10], m.vz_cm_s);
+  f(info.fields[11], m.ind_airspeed_cm_s);
+  f(info.fields[12], m.true_airspeed_cm_s);
+  f(info.fields[13], m.xacc_mG);
+  f(info.fields[14], m.yacc_mG);
+  f(info.fields[15], m.zacc_mG);
+}
+/// Calls f(FieldInfo, member) for every field in wire order.
+template <class F>
+void for_each_field(HilStateQuaternion& m, F&& f) {
+  const MessageInfo& info = *find_message_info(HilStateQuaternion::kId);
+  f(info.fields[0], m.time_usec);
+  f(info.fields[1], m.attitude_quaternion);
+  f(info.fields[2], m.rollspeed_rad_s);
+  f(info.fields[3], m.pitchspeed_rad_s);
+  f(info.fields[4], m.yawspeed_rad_s);
+  f(info.fields[5], m.lat_degE7);
+  f(info.fields[6], m.lon_degE7);
+  f(info.fields[7], m.alt_mm);
+  f(info.fields[8], m.vx_cm_s);
+  f(info.fields[9], m.vy_cm_s);
+  f(info.fields[10], m.vz_cm_s);
+  f(info.fields[11], m.ind_airspeed_cm_s);
+  f(info.fields[12], m.true_airspeed_cm_s);
+  f(info.fields[13], m.xacc_mG);
+  f(info.fields[14], m.yacc_mG);
+  f(info.fields[15], m.zacc_mG);
+}
+
 /// SCALED_IMU2 (id 116).
 struct ScaledImu2 {
   static constexpr uint32_t kId = 116;
@@ -1569,8 +1642,8 @@ using Message =
     std::variant<Heartbeat, SystemTime, ParamRequestRead, ParamValue, ParamSet, GpsRawInt, RawImu,
                  Attitude, LocalPositionNed, GlobalPositionInt, SetGpsGlobalOrigin, VfrHud,
                  CommandLong, CommandAck, OpticalFlow, VisionPositionEstimate, VisionSpeedEstimate,
-                 OpticalFlowRad, SimState, Timesync, ScaledImu2, DistanceSensor, EkfStatusReport,
-                 Statustext, Odometry>;
+                 OpticalFlowRad, SimState, Timesync, HilStateQuaternion, ScaledImu2, DistanceSensor,
+                 EkfStatusReport, Statustext, Odometry>;
 /// Decodes a payload of a known id; nullopt for an id we do not know.
 std::optional<Message> decode_message(uint32_t id, const PayloadBuffer& payload);
 /// Writes the full payload of any message; returns its id and kMaxLen.
