@@ -82,6 +82,12 @@ class SimFc {
   void set_param(const std::string& name, double value, uint8_t type);
   /// Current value of a parameter, if known.
   [[nodiscard]] std::optional<double> param(const std::string& name) const;
+  /// Rate the companion asked for of this firmware's true-state message (ArduPilot SIM_STATE,
+  /// PX4 HIL_STATE_QUATERNION) [Hz]; 0 = not streaming it.
+  [[nodiscard]] double true_state_rate_hz() const {
+    std::lock_guard<std::mutex> lock(mutex_);
+    return options_.firmware == Firmware::kPx4 ? hil_state_rate_hz_ : sim_state_rate_hz_;
+  }
   /// Copy of everything received so far.
   [[nodiscard]] std::vector<SimFcReceived> received() const;
   /// Received messages of one type with their frames.

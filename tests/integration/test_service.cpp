@@ -468,6 +468,7 @@ void fly_on_the_fcs_true_state(Firmware firmware) {
     asked = asked || (cmd.command == 511 && static_cast<uint32_t>(cmd.param1) == truth_id);
   }
   EXPECT_TRUE(asked);
+  EXPECT_GT((*sitl)->fc().true_state_rate_hz(), 0.0);  // accepted: its truth stream flowed
   EXPECT_GT(summary->valid_flow_outputs, 40);
   ASSERT_TRUE(summary->velocity_rms_m_s.has_value());
   // Against the autopilot's own velocity (the figure-eight peaks at 0.8 m/s). Measured 0.10 m/s:
