@@ -202,7 +202,7 @@ std::string json_text(const RecordSummary& s) {
   j["fcMessages"] = st.fc_messages;
   j["fcTimeSynced"] = st.fc_time_synced;
   j["warnings"] = s.warnings;
-  return j.dump(2);
+  return j.dump(2, ' ', false, nlohmann::json::error_handler_t::replace);  // paths may not be UTF-8
 }
 
 }  // namespace

@@ -503,7 +503,7 @@ std::string replay_json(const ReplayReport& r) {
          {"rotRmseDeg", e.segments ? nlohmann::json(e.rot_rmse_deg) : nullptr}});
   }
   j["warnings"] = r.warnings;
-  return j.dump(2);
+  return j.dump(2, ' ', false, nlohmann::json::error_handler_t::replace);  // paths may not be UTF-8
 }
 
 // ---- SVG -------------------------------------------------------------------------------------

@@ -219,7 +219,7 @@ std::string summary_json(const SimSummary& s) {
   j["latencyExposureToLinkMaxMs"] = or_null(s.latency_exposure_to_link_max_ms);
   j["framesDropped"] = or_null(s.frames_dropped);
   j["published"] = or_null(s.published);
-  return j.dump(2);
+  return j.dump(2, ' ', false, nlohmann::json::error_handler_t::replace);  // paths may not be UTF-8
 }
 
 }  // namespace vn::app
