@@ -70,7 +70,7 @@ Command add_serve_sim(CLI::App& root) {
             config.mode = *mode;
             config.firmware = *fw == vn::mavlink::Firmware::kPx4    ? vn::Firmware::kPx4
                               : *fw == vn::mavlink::Firmware::kInav ? vn::Firmware::kInav
-                                                                    : vn::Firmware::kArdupilot;
+                                                                    : vn::Firmware::kArduPilot;
             vn::app::SimWorldOptions wo;
             wo.sim.trajectory = o->trajectory;
             wo.sim.duration_s = o->duration_s;

@@ -44,7 +44,6 @@ enum class RangefinderDriver { kAuto, kNone, kTfluna, kLidarlite, kVl53l1x, kRel
 /// Which autopilot firmware we talk to (config `firmware.type`); the mavlink module uses this one.
 enum class Firmware {
   kArduPilot,
-  kArdupilot = kArduPilot,  ///< older spelling, kept until every caller says kArduPilot
   kPx4,
   kInav,
 };
@@ -123,7 +122,7 @@ struct Config {
   CameraConfig camera;            ///< the primary camera (downward for flow, forward for VIO)
   std::optional<CameraConfig> secondary_camera;  ///< hybrid only: the second camera
   RangefinderConfig rangefinder;                 ///< height sensor
-  Firmware firmware{Firmware::kArdupilot};       ///< which autopilot dialect to speak
+  Firmware firmware{Firmware::kArduPilot};       ///< which autopilot dialect to speak
   MavlinkConfig mavlink;                         ///< FC link and component ids
   ImuConfig imu;                                 ///< IMU source
   HttpConfig http;                               ///< operator API

@@ -61,7 +61,7 @@ OpticalFlowOptions FlowEstimatorBase::from_params(const EstimatorParams& params,
                                                   OpticalFlowOptions base) {
   base.output_rate_hz = params.config.output_rate_hz;
   base.flow_quality_min = params.config.flow_quality_min;
-  if (params.config.firmware != Firmware::kArdupilot) base.min_output_spacing_ns = 0;
+  if (params.config.firmware != Firmware::kArduPilot) base.min_output_spacing_ns = 0;
   return base;
 }
 

@@ -30,7 +30,7 @@ TEST(Config, DefaultsAreValid) {
   EXPECT_EQ(r->flow_quality_min, 50);
   EXPECT_EQ(r->mavlink.flow_component_id, 198);
   EXPECT_EQ(r->mavlink.vio_component_id, 197);
-  EXPECT_EQ(r->firmware, Firmware::kArdupilot);
+  EXPECT_EQ(r->firmware, Firmware::kArduPilot);
 }
 
 TEST(Config, FullFileParses) {

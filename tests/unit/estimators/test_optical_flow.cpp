@@ -373,7 +373,7 @@ TEST(OpticalFlowEstimator, OutputRateIsTheClosestWholeFrameRateAboveTheSpacingFl
 }
 
 TEST(OpticalFlowEstimator, TwentyFiveFpsGivesTwentyFiveHzToPx4AndTwelveToArdupilot) {
-  for (const Firmware fw : {Firmware::kPx4, Firmware::kArdupilot}) {
+  for (const Firmware fw : {Firmware::kPx4, Firmware::kArduPilot}) {
     auto p = params_for(calibration());
     p.config.firmware = fw;
     auto est = make_of(p);
