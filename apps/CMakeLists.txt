@@ -1,1 +1,2 @@
 add_subdirectory(vision-nav)
+add_subdirectory(vision-nav-vio)
