@@ -4,6 +4,7 @@
 #include <Eigen/Eigenvalues>
 #include <Eigen/QR>
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <unordered_set>
 
@@ -55,16 +56,28 @@ ImuState integrate_imu(const ImuState& state, const Vec3& omega_rad_s, const Vec
   return out;
 }
 
-Mat15 imu_transition(const ImuState& state, const Vec3& /*omega_rad_s*/, const Vec3& accel_m_s2,
+Mat15 imu_transition(const ImuState& state, const Vec3& omega_rad_s, const Vec3& accel_m_s2,
                      double dt_s) {
+  // Closed-form blocks for a constant body rate over the interval (the same Γ1, Γ2 as the mean),
+  // second-order terms for the bias-gyro couplings through the attitude.
   const Mat3& R = state.R_world_body;
-  Mat15 F = Mat15::Zero();
-  F.block<3, 3>(kTheta, kBg) = -R;
-  F.block<3, 3>(kPos, kVel) = Mat3::Identity();
-  F.block<3, 3>(kVel, kTheta) = -skew(R * accel_m_s2);
-  F.block<3, 3>(kVel, kBa) = -R;
-  const Mat15 Fdt = F * dt_s;
-  return Mat15::Identity() + Fdt + 0.5 * Fdt * Fdt;
+  Mat3 g1;
+  Mat3 g2;
+  gammas(omega_rad_s * dt_s, g1, g2);
+  const double dt2 = dt_s * dt_s;
+  const Vec3 dv = R * g1 * accel_m_s2 * dt_s;
+  const Vec3 dp = R * g2 * accel_m_s2 * dt2;
+  const Mat3 Ra = skew(R * accel_m_s2);
+  Mat15 phi = Mat15::Identity();
+  phi.block<3, 3>(kTheta, kBg) = -R * g1 * dt_s;
+  phi.block<3, 3>(kPos, kTheta) = -skew(dp);
+  phi.block<3, 3>(kPos, kVel) = Mat3::Identity() * dt_s;
+  phi.block<3, 3>(kPos, kBg) = Ra * R * (dt2 * dt_s / 6.0);
+  phi.block<3, 3>(kPos, kBa) = -R * g2 * dt2;
+  phi.block<3, 3>(kVel, kTheta) = -skew(dv);
+  phi.block<3, 3>(kVel, kBg) = Ra * R * (0.5 * dt2);
+  phi.block<3, 3>(kVel, kBa) = -R * g1 * dt_s;
+  return phi;
 }
 
 Mat15 imu_process_noise(const ImuState& state, const Mat15& phi, double dt_s,
@@ -201,8 +214,13 @@ std::optional<Vec3> triangulate(const std::vector<Iso3>& T_world_cam, const std:
 }
 
 double chi2_95(int dof) {
-  // Wilson-Hilferty: within ~1 % of the exact quantile for dof >= 1 at 95 %.
+  // Exact table up to 30 dof; Wilson-Hilferty (within 0.1 % there) beyond.
+  static constexpr std::array<double, 31> kTable{
+      0.0,    3.841,  5.991,  7.815,  9.488,  11.070, 12.592, 14.067, 15.507, 16.919, 18.307,
+      19.675, 21.026, 22.362, 23.685, 24.996, 26.296, 27.587, 28.869, 30.144, 31.410, 32.671,
+      33.924, 35.172, 36.415, 37.652, 38.885, 40.113, 41.337, 42.557, 43.773};
   if (dof <= 0) return 0.0;
+  if (dof < static_cast<int>(kTable.size())) return kTable[static_cast<size_t>(dof)];
   constexpr double kZ = 1.6448536269514722;
   const double k = static_cast<double>(dof);
   const double a = 2.0 / (9.0 * k);
@@ -362,10 +380,11 @@ bool MsckfFilter::feature_jacobian(const Track& track, MatX& H_out, VecX& r_out)
   }
   // Project onto the left nullspace of H_f so the point's error drops out.
   const Eigen::HouseholderQR<Eigen::MatrixXd> qr(H_f);
-  const MatX Qt = qr.householderQ().transpose();
   const auto rows = 2 * m - 3;
-  H_out = (Qt * H_x).bottomRows(rows);
-  r_out = (Qt * r).bottomRows(rows);
+  H_x.applyOnTheLeft(qr.householderQ().adjoint());  // the sequence, never the full Q
+  r.applyOnTheLeft(qr.householderQ().adjoint());
+  H_out = H_x.bottomRows(rows);
+  r_out = r.tail(rows);
   return true;
 }
 
@@ -406,6 +425,7 @@ void MsckfFilter::update_with_tracks(std::vector<Track>& tracks) {
     Hs.push_back(std::move(H));
     rs.push_back(std::move(r));
   }
+  stats_.features_rejected_total += stats_.features_rejected;
   if (candidates > 0) {
     stats_.last_chi2_ratio = ratio_sum / candidates;
     high_chi2_frames_ =
@@ -424,11 +444,11 @@ void MsckfFilter::update_with_tracks(std::vector<Track>& tracks) {
   if (total_rows > n) {
     // QR compression: the same information in at most n rows (noise stays isotropic).
     const Eigen::HouseholderQR<MatX> qr(H);
-    const MatX Qt = qr.householderQ().transpose();
-    const VecX r_full = Qt * r;
+    r.applyOnTheLeft(qr.householderQ().adjoint());
     const MatX R_full = qr.matrixQR().topRows(n).triangularView<Eigen::Upper>();
     H = R_full;
-    r = r_full.head(n);
+    const VecX r_head = r.head(n);
+    r = r_head;
   }
   ekf_update(H, r, var);
   stats_.features_used = static_cast<int>(Hs.size());

@@ -27,7 +27,7 @@ struct MsckfOptions {
   int min_track_length{3};               ///< observations needed to triangulate a track
   double pixel_noise_px{1.0};            ///< feature measurement sigma [px]
   double focal_px{400.0};                ///< converts pixel noise to normalized (engine: camera fx)
-  double max_triangulation_rms_px{3.0};  ///< tracks whose triangulation fits worse are dropped
+  double max_triangulation_rms_px{5.0};  ///< tracks whose triangulation fits worse are dropped
   double min_ray_angle_rad{0.01};        ///< tracks with less parallax are not triangulated
   double chi2_multiplier{1.0};           ///< scales the 95% chi-square gate (>1 looser)
   double min_depth_m{0.1};               ///< triangulated points nearer than this are rejected
@@ -91,7 +91,7 @@ using VecX = Eigen::VectorXd;
 ImuState integrate_imu(const ImuState& state, const Vec3& omega_rad_s, const Vec3& accel_m_s2,
                        double dt_s, double gravity_m_s2);
 
-/// Error-state transition over that interval (second-order expansion of exp(F·dt)).
+/// Error-state transition over that interval (closed-form for constant rate, O(dt³) bias terms).
 Mat15 imu_transition(const ImuState& state, const Vec3& omega_rad_s, const Vec3& accel_m_s2,
                      double dt_s);
 
@@ -128,13 +128,14 @@ double chi2_95(int dof);
 
 /// Counters of what the filter did, for diagnostics and tests.
 struct FilterStats {
-  int feature_updates{0};       ///< updates with at least one feature
-  int features_used{0};         ///< features in the last update
-  int features_rejected{0};     ///< features failing triangulation or the gate, last update
-  int zupt_updates{0};          ///< zero-velocity updates since init
-  int range_updates{0};         ///< rangefinder updates since init
-  int range_rejected{0};        ///< rangefinder readings failing the gate since init
-  double last_chi2_ratio{0.0};  ///< mean chi2/dof of the last feature update
+  int feature_updates{0};          ///< updates with at least one feature
+  int features_used{0};            ///< features in the last update
+  int features_rejected{0};        ///< features failing triangulation or the gate, last update
+  int features_rejected_total{0};  ///< features failing triangulation or the gate since init
+  int zupt_updates{0};             ///< zero-velocity updates since init
+  int range_updates{0};            ///< rangefinder updates since init
+  int range_rejected{0};           ///< rangefinder readings failing the gate since init
+  double last_chi2_ratio{0.0};     ///< mean chi2/dof of the last feature update
 };
 
 /// Why the filter declared itself diverged (empty when it did not).

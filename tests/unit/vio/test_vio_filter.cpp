@@ -1,24 +1,531 @@
+// MSCKF filter: propagation against closed-form motion, Jacobians against numeric
+// differentiation, triangulation, the update on a synthetic scene, init, ZUPT, range, reset.
 #include <gtest/gtest.h>
 
+#include <cmath>
+#include <random>
+
 #include "vio/engine.hpp"
+#include "vio/msckf.hpp"
 
 namespace vn::vio {
 namespace {
 
-TEST(VioEngine, RejectsNonPositiveFocalLength) {
+constexpr double kG = 9.81;
+constexpr int64_t kStart = 1'000'000'000;
+
+// Error-state difference a ⊟ b in the filter's convention (R = exp(δθ)·R̂).
+Eigen::Matrix<double, 15, 1> state_diff(const ImuState& a, const ImuState& b) {
+  Eigen::Matrix<double, 15, 1> d;
+  d.segment<3>(kTheta) = log_so3(a.R_world_body * b.R_world_body.transpose());
+  d.segment<3>(kPos) = a.p_world_m - b.p_world_m;
+  d.segment<3>(kVel) = a.v_world_m_s - b.v_world_m_s;
+  d.segment<3>(kBg) = a.gyro_bias_rad_s - b.gyro_bias_rad_s;
+  d.segment<3>(kBa) = a.accel_bias_m_s2 - b.accel_bias_m_s2;
+  return d;
+}
+
+ImuState state_plus(const ImuState& s, const Eigen::Matrix<double, 15, 1>& d) {
+  ImuState o = s;
+  o.R_world_body = exp_so3(d.segment<3>(kTheta)) * s.R_world_body;
+  o.p_world_m += d.segment<3>(kPos);
+  o.v_world_m_s += d.segment<3>(kVel);
+  o.gyro_bias_rad_s += d.segment<3>(kBg);
+  o.accel_bias_m_s2 += d.segment<3>(kBa);
+  return o;
+}
+
+Mat3 rpy(double roll, double pitch, double yaw) {
+  return (Eigen::AngleAxisd(yaw, Vec3::UnitZ()) * Eigen::AngleAxisd(pitch, Vec3::UnitY()) *
+          Eigen::AngleAxisd(roll, Vec3::UnitX()))
+      .toRotationMatrix();
+}
+
+TEST(ImuPropagation, ConstantBodyRateAndForceMatchesFineNumericIntegration) {
+  ImuState s;
+  s.R_world_body = rpy(0.1, -0.2, 0.3);
+  s.v_world_m_s = Vec3(0.5, -0.2, 0.1);
+  const Vec3 w(0.4, -0.3, 1.2);
+  const Vec3 f(0.7, 0.2, 10.3);
+  const double T = 0.5;
+  // One closed-form step vs 20000 tiny Euler-midpoint steps of the same ODE.
+  const ImuState big = integrate_imu(s, w, f, T, kG);
+  Mat3 R = s.R_world_body;
+  Vec3 p = s.p_world_m;
+  Vec3 v = s.v_world_m_s;
+  const int n = 20000;
+  const double h = T / n;
+  const Vec3 g(0, 0, -kG);
+  for (int i = 0; i < n; ++i) {
+    const Mat3 R_mid = R * exp_so3(w * 0.5 * h);
+    const Vec3 a = R_mid * f + g;
+    p += v * h + 0.5 * a * h * h;
+    v += a * h;
+    R = R * exp_so3(w * h);
+  }
+  EXPECT_LT((big.p_world_m - p).norm(), 1e-6);
+  EXPECT_LT((big.v_world_m_s - v).norm(), 1e-6);
+  EXPECT_LT(log_so3(big.R_world_body * R.transpose()).norm(), 1e-9);
+}
+
+TEST(ImuPropagation, FilterFollowsClosedFormRotationAndWorldAcceleration) {
+  // Constant yaw rate and constant world acceleration: p = ½at², R = exp(ωt).
+  const Vec3 omega_body(0.0, 0.0, 0.8);
+  const Vec3 a_world(0.3, -0.2, 0.1);
+  const Vec3 bg(0.01, -0.02, 0.005);
+  const Vec3 ba(0.05, 0.02, -0.03);
+  MsckfFilter filter(MsckfOptions{}, Iso3::Identity());
+  ImuState s0;
+  s0.t_ns = kStart;
+  s0.gyro_bias_rad_s = bg;
+  s0.accel_bias_m_s2 = ba;
+  filter.initialize(s0, Mat15::Identity() * 1e-4);
+  std::vector<ImuSample> imu;
+  for (int k = 0; k <= 400; ++k) {  // 2 s at 200 Hz
+    const double t = k * 0.005;
+    const Mat3 R = exp_so3(omega_body * t);
+    ImuSample sample;
+    sample.t_sample_ns = kStart + k * 5'000'000;
+    sample.gyro_rad_s = omega_body + bg;
+    sample.accel_m_s2 = R.transpose() * (a_world + Vec3(0, 0, kG)) + ba;
+    imu.push_back(sample);
+  }
+  filter.propagate(imu, kStart + 2'000'000'000);
+  const ImuState& s = filter.state();
+  EXPECT_EQ(s.t_ns, kStart + 2'000'000'000);
+  EXPECT_LT((s.p_world_m - 0.5 * a_world * 4.0).norm(), 2e-4);
+  EXPECT_LT((s.v_world_m_s - a_world * 2.0).norm(), 2e-4);
+  EXPECT_LT(log_so3(s.R_world_body * exp_so3(omega_body * 2.0).transpose()).norm(), 1e-9);
+  // Covariance grew (process noise) and stays symmetric.
+  EXPECT_GT(filter.covariance()(kPos, kPos), 1e-4);
+  EXPECT_LT((filter.covariance() - filter.covariance().transpose()).norm(), 1e-12);
+}
+
+TEST(ImuPropagation, TransitionMatchesNumericDifferentiation) {
+  ImuState s;
+  s.R_world_body = rpy(0.2, 0.1, -0.7);
+  s.v_world_m_s = Vec3(1.0, 0.5, -0.2);
+  s.gyro_bias_rad_s = Vec3(0.01, 0.02, -0.01);
+  s.accel_bias_m_s2 = Vec3(0.1, -0.1, 0.05);
+  const Vec3 w_m(0.3, -0.5, 0.9);
+  const Vec3 a_m(0.4, 0.3, 9.9);
+  const double dt = 0.005;
+  auto run = [&](const ImuState& x) {
+    return integrate_imu(x, w_m - x.gyro_bias_rad_s, a_m - x.accel_bias_m_s2, dt, kG);
+  };
+  const ImuState nominal = run(s);
+  const Mat15 phi = imu_transition(s, w_m - s.gyro_bias_rad_s, a_m - s.accel_bias_m_s2, dt);
+  Mat15 numeric;
+  const double eps = 1e-6;
+  for (int i = 0; i < 15; ++i) {
+    Eigen::Matrix<double, 15, 1> d = Eigen::Matrix<double, 15, 1>::Zero();
+    d(i) = eps;
+    numeric.col(i) = state_diff(run(state_plus(s, d)), nominal) / eps;
+  }
+  // Φ is the second-order expansion: agreement to O(dt³) of the largest coupling.
+  EXPECT_LT((phi - numeric).cwiseAbs().maxCoeff(), 1e-5) << "phi\n"
+                                                         << phi << "\nnumeric\n"
+                                                         << numeric;
+}
+
+TEST(Measurement, ProjectionJacobianMatchesNumericDifferentiation) {
+  Clone c;
+  c.R_world_body = rpy(0.1, -0.05, 0.6);
+  c.p_world_m = Vec3(0.3, -0.2, 1.5);
+  Iso3 T_body_cam = Iso3::Identity();
+  T_body_cam.linear() = R_body_cam_downward();
+  T_body_cam.translation() = Vec3(0.05, 0.02, -0.03);
+  const Vec3 p(0.6, 0.1, 0.0);
+  Eigen::Matrix<double, 2, 6> Hc;
+  Eigen::Matrix<double, 2, 3> Hf;
+  const auto z = project_point(c, T_body_cam, p, &Hc, &Hf);
+  ASSERT_TRUE(z.has_value());
+  const double eps = 1e-7;
+  for (int i = 0; i < 6; ++i) {
+    Clone cp = c;
+    Vec3 d = Vec3::Zero();
+    d(i % 3) = eps;
+    if (i < 3) {
+      cp.R_world_body = exp_so3(d) * c.R_world_body;
+    } else {
+      cp.p_world_m += d;
+    }
+    const auto zp = project_point(cp, T_body_cam, p, nullptr, nullptr);
+    ASSERT_TRUE(zp.has_value());
+    EXPECT_LT(((*zp - *z) / eps - Hc.col(i)).norm(), 1e-5) << "clone column " << i;
+  }
+  for (int i = 0; i < 3; ++i) {
+    Vec3 pp = p;
+    pp(i) += eps;
+    const auto zp = project_point(c, T_body_cam, pp, nullptr, nullptr);
+    EXPECT_LT(((*zp - *z) / eps - Hf.col(i)).norm(), 1e-5) << "point column " << i;
+  }
+  // Behind the camera: no projection.
+  EXPECT_FALSE(project_point(c, T_body_cam, Vec3(0.3, -0.2, 3.0), nullptr, nullptr));
+}
+
+TEST(Measurement, RangeUpdatePullsHeightAndGatesOutliers) {
+  MsckfFilter filter(MsckfOptions{}, Iso3::Identity());
+  ImuState s;
+  s.t_ns = kStart;
+  s.p_world_m = Vec3(0, 0, 0);
+  s.R_world_body = rpy(0.2, 0.0, 0.0);  // tilted: the beam is longer than the height
+  Mat15 P = Mat15::Identity() * 1e-6;
+  P.block<3, 3>(kPos, kPos) = Mat3::Identity() * 0.04;  // 0.2 m position std
+  filter.initialize(s, P);
+  RangeReading r;
+  r.t_sample_ns = kStart;
+  r.valid = true;
+  r.range_m = 1.5 / std::cos(0.2);  // learns the floor 1.5 m below
+  EXPECT_FALSE(filter.range_update(r));
+  r.range_m = 1.7 / std::cos(0.2);  // now 1.7 m above that floor → z = +0.2
+  EXPECT_TRUE(filter.range_update(r));
+  EXPECT_NEAR(filter.state().p_world_m.z(), 0.2, 0.01);
+  EXPECT_LT(filter.covariance()(kPos + 2, kPos + 2), 0.001);
+  r.range_m = 5.0;  // an obstacle under the beam: gated out
+  EXPECT_FALSE(filter.range_update(r));
+  EXPECT_EQ(filter.stats().range_rejected, 1);
+  EXPECT_NEAR(filter.state().p_world_m.z(), 0.2, 0.01);
+}
+
+TEST(Triangulation, RecoversKnownPointFromKnownPoses) {
+  const Vec3 p(0.4, -0.3, 0.0);
+  std::vector<Iso3> poses;
+  std::vector<Vec2> xy;
+  for (int i = 0; i < 6; ++i) {
+    Iso3 T = Iso3::Identity();
+    T.linear() = R_body_cam_downward() * exp_so3(Vec3(0.02 * i, -0.01 * i, 0.03 * i));
+    T.translation() = Vec3(0.1 * i, 0.05 * i, 1.5 + 0.02 * i);
+    const Vec3 pc = T.inverse() * p;
+    poses.push_back(T);
+    xy.emplace_back(pc.x() / pc.z(), pc.y() / pc.z());
+  }
+  const auto est = triangulate(poses, xy, 0.1, 60.0, 1e-3, 0.01);
+  ASSERT_TRUE(est.has_value());
+  EXPECT_LT((*est - p).norm(), 1e-9);
+  // With 1 px of noise (f = 400) the point is still within a few cm.
+  std::mt19937 rng(3);
+  std::normal_distribution<double> noise(0.0, 1.0 / 400.0);
+  std::vector<Vec2> noisy = xy;
+  for (Vec2& v : noisy) v += Vec2(noise(rng), noise(rng));
+  const auto est_noisy = triangulate(poses, noisy, 0.1, 60.0, 3.0 / 400.0, 0.01);
+  ASSERT_TRUE(est_noisy.has_value());
+  EXPECT_LT((*est_noisy - p).norm(), 0.05);
+  // Pure rotation: no baseline, no point.
+  std::vector<Iso3> rot = poses;
+  for (Iso3& T : rot) T.translation() = Vec3(0, 0, 1.5);
+  std::vector<Vec2> xy_rot;
+  for (const Iso3& T : rot) {
+    const Vec3 pc = T.inverse() * p;
+    xy_rot.emplace_back(pc.x() / pc.z(), pc.y() / pc.z());
+  }
+  EXPECT_FALSE(triangulate(rot, xy_rot, 0.1, 60.0, 1e-3, 0.01).has_value());
+  // An inconsistent observation (outlier) fails the fit.
+  std::vector<Vec2> bad = xy;
+  bad[3] += Vec2(0.05, -0.04);
+  EXPECT_FALSE(triangulate(poses, bad, 0.1, 60.0, 3.0 / 400.0, 0.01).has_value());
+}
+
+TEST(Chi2, QuantilesCloseToTables) {
+  EXPECT_NEAR(chi2_95(1), 3.841, 0.05);
+  EXPECT_NEAR(chi2_95(3), 7.815, 0.03);
+  EXPECT_NEAR(chi2_95(10), 18.307, 0.05);
+  EXPECT_NEAR(chi2_95(30), 43.773, 0.05);
+  EXPECT_NEAR(chi2_95(40), 55.758, 0.1);
+  EXPECT_NEAR(chi2_95(100), 124.342, 0.2);
+}
+
+// A synthetic scene: ground points, a camera flying at constant velocity looking down, exact
+// IMU and noise-free observations.
+struct Scene {
+  std::vector<Vec3> points;
+  Iso3 T_body_cam = Iso3::Identity();
+  Vec3 v_true{1.0, 0.3, 0.0};   // at t = 0
+  Vec3 a_true{-2.0, 1.5, 0.5};  // constant: scale is observable only through acceleration
+  Vec3 p0{0.0, 0.0, 2.0};
+  Scene() {
+    T_body_cam.linear() = R_body_cam_downward();
+    std::mt19937 rng(7);
+    std::uniform_real_distribution<double> u(-1.5, 1.5);
+    for (int i = 0; i < 60; ++i) points.emplace_back(0.4 + u(rng), 0.12 + u(rng), 0.0);
+  }
+  [[nodiscard]] Vec3 position(double t) const { return p0 + v_true * t + 0.5 * a_true * t * t; }
+  [[nodiscard]] Vec3 velocity(double t) const { return v_true + a_true * t; }
+  [[nodiscard]] ImuSample imu(int64_t t_ns) const {
+    ImuSample s;
+    s.t_sample_ns = t_ns;
+    s.accel_m_s2 = a_true + Vec3(0, 0, kG);
+    return s;
+  }
+};
+
+TEST(Update, SyntheticSceneCorrectsVelocityWithPlausibleNees) {
+  const Scene scene;
+  MsckfOptions options;
+  options.max_clones = 11;
+  MsckfFilter filter(options, scene.T_body_cam);
+  ImuState s0;
+  s0.t_ns = kStart;
+  s0.p_world_m = scene.p0;
+  const Vec3 v_error(0.06, -0.04, 0.02);
+  s0.v_world_m_s = scene.v_true + v_error;
+  Mat15 P = Mat15::Zero();
+  P.block<3, 3>(kTheta, kTheta) = Mat3::Identity() * 1e-6;
+  P.block<3, 3>(kPos, kPos) = Mat3::Identity() * 1e-6;
+  P.block<3, 3>(kVel, kVel) = Mat3::Identity() * 0.04;
+  P.block<3, 3>(kBg, kBg) = Mat3::Identity() * 1e-8;
+  P.block<3, 3>(kBa, kBa) = Mat3::Identity() * 1e-4;
+  filter.initialize(s0, P);
+  const double v_err_before = v_error.norm();
+  std::vector<uint64_t> ids(scene.points.size());
+  for (size_t i = 0; i < ids.size(); ++i) ids[i] = 100 + i;
+  int64_t t = kStart;
+  const uint64_t frames = 10;
+  for (uint64_t frame = 1; frame <= frames; ++frame) {
+    const int64_t t_frame = kStart + static_cast<int64_t>(frame - 1) * 50'000'000;
+    std::vector<ImuSample> imu;
+    for (; t <= t_frame; t += 5'000'000) imu.push_back(scene.imu(t));
+    filter.propagate(imu, t_frame);
+    filter.augment(frame);
+    Clone truth;
+    truth.p_world_m = scene.position(static_cast<double>(t_frame - kStart) * 1e-9);
+    std::vector<Vec2> xy;
+    for (const Vec3& p : scene.points) {
+      const auto z = project_point(truth, scene.T_body_cam, p, nullptr, nullptr);
+      ASSERT_TRUE(z.has_value());
+      xy.push_back(*z);
+    }
+    filter.update_features(frame, ids, xy, true);
+    EXPECT_EQ(filter.stats().feature_updates, 0);  // nothing finished yet
+  }
+  // Every track ends at the next frame: one update over all clones.
+  const double t_last = 0.05 * static_cast<double>(frames - 1);
+  const ImuState before = filter.state();
+  const double pos_err_before = (filter.clones().back().p_world_m - scene.position(t_last)).norm();
+  filter.update_features(frames + 1, {}, {}, false);
+  ASSERT_EQ(filter.stats().feature_updates, 1);
+  EXPECT_GT(filter.stats().features_used, 20);
+  const ImuState& after = filter.state();
+  const Vec3 v_err = after.v_world_m_s - scene.velocity(t_last);
+  EXPECT_LT(v_err.norm(), 0.1 * v_err_before)
+      << "before " << before.v_world_m_s.transpose() << " after " << after.v_world_m_s.transpose();
+  const double pos_err_after = (filter.clones().back().p_world_m - scene.position(t_last)).norm();
+  EXPECT_LT(pos_err_after, 0.2 * pos_err_before);
+  // NEES of the velocity: well inside a 3-dof chi-square at 99.9 % (16.3).
+  const Mat3 Pv = filter.covariance().block<3, 3>(kVel, kVel);
+  const double nees = v_err.dot(Pv.ldlt().solve(v_err));
+  EXPECT_LT(nees, 16.3);
+  EXPECT_GT(Pv.trace(), 0.0);
+  const double pv_before = P.block<3, 3>(kVel, kVel).trace();
+  EXPECT_LT(Pv.trace(), 0.1 * pv_before);
+}
+
+TEST(Update, WindowSlidesAndGatesAnOutlierTrack) {
+  const Scene scene;
+  MsckfOptions options;
+  options.max_clones = 5;
+  MsckfFilter filter(options, scene.T_body_cam);
+  ImuState s0;
+  s0.t_ns = kStart;
+  s0.p_world_m = scene.p0;
+  s0.v_world_m_s = scene.v_true;
+  Mat15 P = Mat15::Identity() * 1e-6;
+  P.block<3, 3>(kVel, kVel) = Mat3::Identity() * 0.01;
+  filter.initialize(s0, P);
+  std::vector<uint64_t> ids(scene.points.size());
+  for (size_t i = 0; i < ids.size(); ++i) ids[i] = 100 + i;
+  int64_t t = kStart;
+  for (uint64_t frame = 1; frame <= 12; ++frame) {
+    const int64_t t_frame = kStart + static_cast<int64_t>(frame - 1) * 50'000'000;
+    std::vector<ImuSample> imu;
+    for (; t <= t_frame; t += 5'000'000) imu.push_back(scene.imu(t));
+    filter.propagate(imu, t_frame);
+    filter.augment(frame);
+    Clone truth;
+    truth.p_world_m = scene.position(static_cast<double>(t_frame - kStart) * 1e-9);
+    std::vector<Vec2> xy;
+    for (const Vec3& p : scene.points) {
+      xy.push_back(*project_point(truth, scene.T_body_cam, p, nullptr, nullptr));
+    }
+    // Track 100 slides along the image (a moving object): it must fail the gate.
+    xy[0] += Vec2(0.01 * static_cast<double>(frame), 0.0);
+    filter.update_features(frame, ids, xy, true);
+    EXPECT_LE(filter.clones().size(), 5U);
+    EXPECT_EQ(filter.covariance().rows(),
+              kImuDim + kCloneDim * static_cast<int>(filter.clones().size()));
+  }
+  EXPECT_GT(filter.stats().feature_updates, 0);
+  EXPECT_GE(filter.stats().features_rejected_total, 1);  // the sliding track
+  EXPECT_LT((filter.state().v_world_m_s - scene.velocity(0.55)).norm(), 0.01);
+  EXPECT_EQ(filter.check_divergence(), Divergence::kNone);
+}
+
+// Engine-level helpers: a still IMU with a tilt and biases, frames with fixed features.
+struct StillRig {
+  Mat3 R_world_body = rpy(0.08, -0.05, 0.0);
+  Vec3 gyro_bias{0.004, -0.003, 0.002};
+  Vec3 accel_bias{0.0, 0.0, 0.0};
+  int64_t t_imu{kStart};
+  void feed_imu(VioEngine& engine, int64_t until_ns) {
+    for (; t_imu <= until_ns; t_imu += 5'000'000) {
+      ImuSample s;
+      s.t_sample_ns = t_imu;
+      s.gyro_rad_s = gyro_bias;
+      s.accel_m_s2 = R_world_body.transpose() * Vec3(0, 0, kG) + accel_bias;
+      engine.add_imu(s);
+    }
+  }
+  static TrackedFrame frame(int64_t t_ns, int n_features) {
+    TrackedFrame f;
+    f.t_cam_ns = t_ns;
+    for (int i = 0; i < n_features; ++i) {
+      FeatureObservation o;
+      o.id = static_cast<uint64_t>(i + 1);
+      o.xy_norm = Vec2(-0.5 + 0.1 * (i % 10), -0.4 + 0.1 * (i / 10));
+      o.px = Vec2(320 + 400 * o.xy_norm.x(), 240 + 400 * o.xy_norm.y());
+      f.features.push_back(o);
+    }
+    f.mean_parallax_px = 0.0;
+    return f;
+  }
+};
+
+TEST(Initialization, StaticInitAlignsGravityAndGyroBias) {
+  auto engine = VioEngine::create(VioOptions{}, CameraCalibration{});
+  ASSERT_TRUE(engine.has_value());
+  StillRig rig;
+  std::optional<VioEstimate> est;
+  int64_t t = kStart;
+  for (; t < kStart + 400'000'000; t += 50'000'000) {
+    rig.feed_imu(*engine, t);
+    EXPECT_FALSE(engine->add_tracked(StillRig::frame(t, 40)).has_value()) << "too early";
+  }
+  for (int k = 0; k < 4; ++k, t += 50'000'000) {
+    rig.feed_imu(*engine, t);
+    est = engine->add_tracked(StillRig::frame(t, 40));
+  }
+  ASSERT_TRUE(est.has_value());
+  EXPECT_NE(est->state, EstimatorState::kInit);
+  EXPECT_EQ(est->t_ns, t - 50'000'000);
+  const Mat3 R = est->T_world_body.linear();
+  // Roll/pitch agree with the truth; yaw is defined as 0.
+  EXPECT_LT((R.col(2) - rig.R_world_body.col(2)).norm(), 1e-6);
+  EXPECT_NEAR(std::atan2(R(1, 0), R(0, 0)), 0.0, 1e-9);
+  EXPECT_LT((est->gyro_bias_rad_s - rig.gyro_bias).norm(), 1e-4);
+  EXPECT_LT(est->v_world_m_s.norm(), 0.01);
+}
+
+TEST(Zupt, StillHoverDoesNotDriftAndConverges) {
+  auto engine = VioEngine::create(VioOptions{}, CameraCalibration{});
+  ASSERT_TRUE(engine.has_value());
+  StillRig rig;
+  rig.accel_bias = Vec3(0.03, -0.02, 0.02);  // unknown to the filter: ZUPT must hold it
+  std::optional<VioEstimate> est;
+  std::optional<Vec3> first;
+  for (int64_t t = kStart; t < kStart + 20'000'000'000; t += 50'000'000) {
+    rig.feed_imu(*engine, t);
+    est = engine->add_tracked(StillRig::frame(t, 40));
+    if (est && !first) first = est->T_world_body.translation();
+  }
+  ASSERT_TRUE(est.has_value());
+  ASSERT_TRUE(first.has_value());
+  EXPECT_EQ(engine->reset_counter(), 0);
+  EXPECT_EQ(est->state, EstimatorState::kConverged);
+  EXPECT_GT(engine->filter().stats().zupt_updates, 300);
+  EXPECT_LT((est->T_world_body.translation() - *first).norm(), 0.05);
+  EXPECT_LT(est->v_world_m_s.norm(), 0.02);
+}
+
+TEST(Divergence, StarvationResetsAndCountsAndReinitialises) {
+  VioOptions options;
+  options.filter.diverge_starved_frames = 10;
+  auto engine = VioEngine::create(options, CameraCalibration{});
+  ASSERT_TRUE(engine.has_value());
+  StillRig rig;
+  int64_t t = kStart;
+  std::vector<EstimatorState> states;
+  for (; t < kStart + 1'500'000'000; t += 50'000'000) {
+    rig.feed_imu(*engine, t);
+    auto est = engine->add_tracked(StillRig::frame(t, 0));  // camera sees nothing
+    if (est) states.push_back(est->state);
+    if (engine->reset_counter() > 0) break;
+  }
+  ASSERT_EQ(engine->reset_counter(), 1);
+  ASSERT_FALSE(states.empty());
+  EXPECT_EQ(states.back(), EstimatorState::kFailed);
+  EXPECT_NE(std::find(states.begin(), states.end(), EstimatorState::kDegraded), states.end());
+  // Right after the reset: no estimate until the IMU window refills, then a fresh init.
+  t += 50'000'000;
+  rig.feed_imu(*engine, t);
+  EXPECT_FALSE(engine->add_tracked(StillRig::frame(t, 40)).has_value());
+  std::optional<VioEstimate> est;
+  for (int k = 0; k < 20 && !est; ++k) {
+    t += 50'000'000;
+    rig.feed_imu(*engine, t);
+    est = engine->add_tracked(StillRig::frame(t, 40));
+  }
+  ASSERT_TRUE(est.has_value());
+  EXPECT_EQ(est->reset_counter, 1);
+  EXPECT_EQ(est->state, EstimatorState::kConverging);
+}
+
+TEST(Divergence, AbsurdVelocityResets) {
+  auto engine = VioEngine::create(VioOptions{}, CameraCalibration{});
+  ASSERT_TRUE(engine.has_value());
+  StillRig rig;
+  int64_t t = kStart;
+  for (; t < kStart + 700'000'000; t += 50'000'000) {
+    rig.feed_imu(*engine, t);
+    engine->add_tracked(StillRig::frame(t, 40));
+  }
+  ASSERT_EQ(engine->reset_counter(), 0);
+  // A broken accelerometer: 60 m/s² sideways for a second.
+  std::optional<VioEstimate> last;
+  for (int k = 0; k < 20 && engine->reset_counter() == 0; ++k, t += 50'000'000) {
+    for (; rig.t_imu <= t; rig.t_imu += 5'000'000) {
+      ImuSample s;
+      s.t_sample_ns = rig.t_imu;
+      s.gyro_rad_s = rig.gyro_bias;
+      s.accel_m_s2 = Vec3(60.0, 0.0, kG);
+      engine->add_imu(s);
+    }
+    last = engine->add_tracked(StillRig::frame(t, 40));
+  }
+  EXPECT_EQ(engine->reset_counter(), 1);
+  ASSERT_TRUE(last.has_value());
+  EXPECT_EQ(last->state, EstimatorState::kFailed);
+}
+
+TEST(VioEngine, RejectsBadOptions) {
   CameraCalibration camera;
   camera.fx = 0.0;
   auto engine = VioEngine::create(VioOptions{}, camera);
   ASSERT_FALSE(engine.has_value());
   EXPECT_NE(engine.error().message.find("focal"), std::string::npos);
+  VioOptions options;
+  options.filter.max_clones = 1;
+  auto e2 = VioEngine::create(options, CameraCalibration{});
+  ASSERT_FALSE(e2.has_value());
+  EXPECT_NE(e2.error().message.find("max_clones"), std::string::npos);
 }
 
-TEST(VioEngine, ResetCountsUp) {
+TEST(VioEngine, ResetCountsUpAndForgetsTheState) {
   auto engine = VioEngine::create(VioOptions{}, CameraCalibration{});
   ASSERT_TRUE(engine.has_value());
+  StillRig rig;
+  int64_t t = kStart;
+  std::optional<VioEstimate> est;
+  for (; t < kStart + 800'000'000; t += 50'000'000) {
+    rig.feed_imu(*engine, t);
+    est = engine->add_tracked(StillRig::frame(t, 40));
+  }
+  ASSERT_TRUE(est.has_value());
   EXPECT_EQ(engine->reset_counter(), 0);
   engine->reset();
   EXPECT_EQ(engine->reset_counter(), 1);
+  EXPECT_FALSE(engine->filter().initialized());
+  rig.feed_imu(*engine, t);
+  EXPECT_FALSE(engine->add_tracked(StillRig::frame(t, 40)).has_value());
 }
 
 }  // namespace
