@@ -8,9 +8,10 @@ vn_module(app
     signals.cpp
     service.cpp
     hardware_sources.cpp
+    saved_calibration.cpp
     health_socket.cpp
     fc_truth.cpp
     estimator_registry.cpp
     sim_service.cpp
-  DEPS vn_core vn_shim vn_capture vn_capture_sim vn_estimators vn_sim vn_health vn_httplib
+  DEPS vn_core vn_shim vn_capture vn_capture_sim vn_estimators vn_vio_estimator vn_sim vn_health vn_httplib
        vn_mavlink vn_imu vn_rangefinder vn_scale vn_autodetect vn_calibration PkgConfig::SYSTEMD nlohmann_json::nlohmann_json Threads::Threads)

@@ -12,6 +12,7 @@
 #include "app/sim_run.hpp"
 #include "capture/dataset_source.hpp"
 #include "estimators/registry.hpp"
+#include "vio/vio_estimator_adapter.hpp"
 
 namespace vn::app {
 namespace {
@@ -270,7 +271,14 @@ Result<ReplayReport> run_replay(const ReplayOptions& o,
                                        params.camera.height));
   }
   if (!src.format().warning.empty()) rep.warnings.push_back(src.format().warning);
-  auto made = estimators::create_for_mode(params);
+  // The built-in VIO engine runs in-process here (no supervisor, no socket): as fast as the
+  // machine allows and deterministic. The service runs the same engine out of process.
+  estimators::EstimatorRegistry registry = estimators::builtin_registry();
+  if (auto s = registry.replace(vio::VioEstimatorAdapter::kId, vio::make_inprocess_vio_factory());
+      !s) {
+    return tl::unexpected(s.error());
+  }
+  auto made = estimators::create_for_mode(registry, params);
   if (!made) return tl::unexpected(made.error());
   estimators::Estimator& est = **made;
   rep.estimator_id = std::string(est.id());
@@ -306,7 +314,10 @@ Result<ReplayReport> run_replay(const ReplayOptions& o,
     if (!out) return;
     ++rep.outputs;
     const double t_s = ns_to_s(out->t_ns - t_origin);
-    const auto truth = truth_at(gt, out->t_ns + shift_ns, o.max_truth_gap_ns);
+    // Flow outputs are stamped with the frame (camera clock): its truth is shift later. VIO
+    // outputs carry the state's IMU-clock time already (frame stamp + shift).
+    const int64_t t_truth_ns = out->vio ? out->t_ns : out->t_ns + shift_ns;
+    const auto truth = truth_at(gt, t_truth_ns, o.max_truth_gap_ns);
     if (out->flow) {
       ++rep.flow_outputs;
       FlowPlotSample ps;
@@ -392,7 +403,19 @@ Result<ReplayReport> run_replay(const ReplayOptions& o,
     rep.velocity_rms_m_s = std::sqrt(sq_err / static_cast<double>(rep.velocity_pairs));
   }
   if (rep.has_ground_truth && rep.vio_outputs > 0) {
-    auto ate = compute_ate(vio_est, vio_truth, o.align_sim3);
+    // VIO observes roll, pitch (gravity) and scale (IMU): only position and yaw are aligned,
+    // unless asked for Sim(3) (monocular without metric scale) or SE(3).
+    Result<AteResult> ate = tl::unexpected(Error{});
+    if (o.align_sim3) {
+      ate = compute_ate(vio_est, vio_truth, true);
+      rep.alignment = "Sim(3)";
+    } else if (o.vio_align_position_yaw) {
+      ate = compute_ate_yaw(vio_est, vio_truth);
+      rep.alignment = "position+yaw";
+    } else {
+      ate = compute_ate(vio_est, vio_truth, false);
+      rep.alignment = "SE(3)";
+    }
     if (ate) {
       for (double seg : o.rpe_segments_m) {
         rep.rpe.push_back(compute_rpe(vio_est, vio_truth, seg, ate->alignment.scale));
@@ -445,7 +468,9 @@ std::string format_replay(const ReplayReport& r) {
           "  VIO ATE:   RMSE {:.4f} m, mean {:.4f} m, max {:.4f} m over {} poses ({}, "
           "scale {:.4f})\n",
           r.ate->rmse_m, r.ate->mean_m, r.ate->max_m, r.ate->pairs,
-          r.ate->alignment.scale == 1.0 ? "SE(3)" : "Sim(3)", r.ate->alignment.scale);
+          r.alignment.empty() ? (r.ate->alignment.scale == 1.0 ? "SE(3)" : "Sim(3)")
+                              : r.alignment.c_str(),
+          r.ate->alignment.scale);
       for (const RpeResult& e : r.rpe) {
         s += e.segments == 0
                  ? fmt::format("  VIO RPE {:5.1f} m: trajectory too short\n", e.segment_m)
@@ -488,7 +513,9 @@ std::string replay_json(const ReplayReport& r) {
                 {"medianM", r.ate->median_m},
                 {"maxM", r.ate->max_m},
                 {"pairs", r.ate->pairs},
-                {"alignment", r.ate->alignment.scale == 1.0 ? "se3" : "sim3"},
+                {"alignment", r.alignment == "position+yaw"   ? "posyaw"
+                              : r.ate->alignment.scale == 1.0 ? "se3"
+                                                              : "sim3"},
                 {"scale", r.ate->alignment.scale}};
   } else {
     j["ate"] = nullptr;

@@ -88,6 +88,7 @@ struct ReplayOptions {
   Config config;                            ///< mode and estimator settings
   std::optional<CameraCalibration> camera;  ///< overrides mav0/cam0/sensor.yaml
   bool align_sim3{false};                   ///< VIO: Sim(3) alignment (monocular, no metric scale)
+  bool vio_align_position_yaw{true};        ///< VIO: 4-DOF position+yaw alignment; false = SE(3)
   std::vector<double> rpe_segments_m{1.0, 2.0, 5.0, 10.0};  ///< RPE segment lengths [m]
   double progress_interval_s{1.0};        ///< dataset seconds between progress callbacks
   int64_t max_truth_gap_ns{100'000'000};  ///< truth samples further apart are not interpolated
@@ -139,6 +140,7 @@ struct ReplayReport {
   std::optional<double> velocity_max_m_s;  ///< worst horizontal velocity error [m/s]
   int64_t vio_outputs{0};                  ///< outputs with the VIO half
   std::optional<AteResult> ate;            ///< VIO absolute trajectory error
+  std::string alignment;                   ///< VIO: "position+yaw", "SE(3)" or "Sim(3)"
   std::vector<RpeResult> rpe;              ///< VIO relative pose error per segment length
   std::vector<std::string> warnings;      ///< things the user must know (placeholder intrinsics…)
   std::vector<FlowPlotSample> flow_plot;  ///< per flow output, for --plot

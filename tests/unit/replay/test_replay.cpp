@@ -137,10 +137,10 @@ TEST(Replay, MissingDatasetIsNotFound) {
 TEST_F(ReplayOnSimDataset, ModeWhoseEngineIsNotBuiltIsAnError) {
   ReplayOptions o;
   o.dir = *dir_;
-  o.config.mode = Mode::kVio;
+  o.config.mode = Mode::kVioOpenvins;  // an engine wrapper this build does not have in-process
   auto r = run_replay(o, {});
   ASSERT_FALSE(r);
-  EXPECT_NE(r.error().message.find("vio"), std::string::npos) << r.error().message;
+  EXPECT_NE(r.error().message.find("vio_openvins"), std::string::npos) << r.error().message;
 }
 
 TEST(ReplaySvg, VioPlotHasTrajectoryAndErrorPanels) {
