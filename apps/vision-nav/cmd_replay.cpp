@@ -22,6 +22,7 @@ struct ReplayCli {
   std::string json_path;
   std::string plot_path;
   bool sim3{false};
+  bool se3{false};
 };
 
 int run(const ReplayCli& cli) {
@@ -44,6 +45,7 @@ int run(const ReplayCli& cli) {
   if (*mode == Mode::kOpticalFlowDegraded)
     o.config.rangefinder.topology = RangefinderTopology::kNone;
   o.align_sim3 = cli.sim3;
+  o.vio_align_position_yaw = !cli.se3;
   const bool tty = ::isatty(STDOUT_FILENO) != 0;
   auto report = app::run_replay(o, [&](const app::ReplayProgress& p) {
     if (tty) {
@@ -85,6 +87,9 @@ Command add_replay(CLI::App& root) {
   cmd->add_option("--json", cli->json_path, "Write the error figures as JSON to FILE");
   cmd->add_option("--plot", cli->plot_path, "Write an SVG of estimate against ground truth");
   cmd->add_flag("--sim3", cli->sim3, "VIO: align with Sim(3) (monocular without metric scale)");
+  cmd->add_flag("--se3", cli->se3,
+                "VIO: align with SE(3) instead of position+yaw (the default for VIO, whose roll "
+                "and pitch are observable)");
   return {cmd, [cli] { return run(*cli); }};
 }
 
