@@ -12,9 +12,9 @@
 
 #include "app/hardware_sources.hpp"
 #include "app/record.hpp"
+#include "app/saved_calibration.hpp"
 #include "app/signals.hpp"
 #include "app/sim_service.hpp"
-#include "calibration/camchain.hpp"
 #include "commands.hpp"
 #include "core/config.hpp"
 #include "core/fs.hpp"
@@ -37,22 +37,16 @@ struct RecordCli {
 
 // The camchain in the data dir (what `run` uses), so a recording carries its intrinsics.
 std::optional<CameraCalibration> saved_calibration(const Config& config, std::string& note) {
-  const auto path = std::filesystem::path(config.data_dir) / "camchain.yaml";
-  if (!std::filesystem::exists(path)) {
-    note = "no " + path.string();
+  auto saved = vn::app::load_saved_calibration(config.data_dir);
+  if (!saved) {
+    note = saved.error().message;
     return std::nullopt;
   }
-  auto text = read_file(path);
-  calibration::CamchainWarnings w;
-  auto chain = text ? calibration::parse_camchain(*text, &w)
-                    : Result<calibration::Camchain>(tl::unexpected(text.error()));
-  if (!chain || chain->cameras.empty()) {
-    note = path.string() + ": " + (chain ? std::string("no cameras") : chain.error().message);
+  if (!*saved) {
+    note = "no " + (std::filesystem::path(config.data_dir) / "camchain.yaml").string();
     return std::nullopt;
   }
-  CameraCalibration cal = chain->cameras.front().calibration;
-  cal.placeholder = false;
-  return cal;
+  return (*saved)->front();
 }
 
 int run(const RecordCli& cli) {

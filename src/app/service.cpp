@@ -11,6 +11,7 @@
 #include "app/estimator_registry.hpp"
 #include "app/hardware_sources.hpp"
 #include "app/health_socket.hpp"
+#include "app/saved_calibration.hpp"
 #include "app/signals.hpp"
 #include "autodetect/auto_flip.hpp"
 #include "autodetect/detect.hpp"
@@ -406,26 +407,14 @@ Status Service::Impl::start() {
   if (src.rangefinder) src.rangefinder->start();
 
   // 8. saved calibration (camchain in the data dir; placeholder intrinsics when none)
-  const auto camchain = data_dir / "camchain.yaml";
   CameraCalibration loaded =
       src.fallback_calibration ? *src.fallback_calibration : placeholder_for(*config);
   std::optional<CameraCalibration> loaded2 = src.secondary_fallback_calibration;
-  if (std::filesystem::exists(camchain)) {
-    auto text = read_file(camchain);
-    calibration::CamchainWarnings w;
-    auto chain = text ? calibration::parse_camchain(*text, &w)
-                      : Result<calibration::Camchain>(tl::unexpected(text.error()));
-    if (chain && !chain->cameras.empty()) {
-      loaded = chain->cameras.front().calibration;
-      loaded.placeholder = false;
-      if (chain->cameras.size() > 1) {
-        loaded2 = chain->cameras[1].calibration;
-        loaded2->placeholder = false;
-      }
-    } else {
-      bus_log("warn", fmt::format("saved camchain ignored: {}",
-                                  chain ? "no cameras" : chain.error().message));
-    }
+  if (auto saved = load_saved_calibration(data_dir); !saved) {
+    bus_log("warn", fmt::format("saved camchain ignored: {}", saved.error().message));
+  } else if (*saved) {
+    loaded = (*saved)->front();
+    if ((*saved)->size() > 1) loaded2 = (**saved)[1];
   }
   {
     std::lock_guard lock(cal_mutex);

@@ -23,3 +23,6 @@ vn_test(test_service_vio THREADED SOURCES test_service_vio.cpp DEPS vn_app vn_ca
 add_dependencies(test_service_vio vn_truth_engine)
 target_compile_definitions(test_service_vio PRIVATE VN_TRUTH_ENGINE_PATH="$<TARGET_FILE:vn_truth_engine>")
 target_include_directories(test_service PRIVATE ${CMAKE_SOURCE_DIR}/tests)
+target_include_directories(test_cli PRIVATE ${CMAKE_SOURCE_DIR}/tests)
+target_include_directories(test_cli_tools PRIVATE ${CMAKE_SOURCE_DIR}/tests)
+target_include_directories(test_cli_record PRIVATE ${CMAKE_SOURCE_DIR}/tests)

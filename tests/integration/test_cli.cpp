@@ -11,34 +11,20 @@
 #include <string>
 
 #include "core/fs.hpp"
+#include "support/run_cli.hpp"
 
 namespace {
 
 namespace fs = std::filesystem;
 
-struct Run {
-  int exit_code{-1};
-  std::string output;  // stdout + stderr
-};
-
-Run run_cli(const std::string& args) {
-  const std::string cmd = std::string(VN_CLI_PATH) + " " + args + " 2>&1";
-  Run r;
-  FILE* pipe = ::popen(cmd.c_str(), "r");
-  if (pipe == nullptr) return r;
-  std::array<char, 4096> buf{};
-  size_t n = 0;
-  while ((n = std::fread(buf.data(), 1, buf.size(), pipe)) > 0) r.output.append(buf.data(), n);
-  const int status = ::pclose(pipe);
-  r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return r;
-}
+using vn::testing::run_cli;
 
 class Cli : public ::testing::Test {
  protected:
   void SetUp() override {
-    dir_ = fs::temp_directory_path() / ("vn_cli_" + std::to_string(::getpid()) + "_" +
-                                        ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    dir_ = fs::temp_directory_path() /
+           ("vn_cli_" + std::to_string(::getpid()) + "_" +
+            ::testing::UnitTest::GetInstance()->current_test_info()->name());
     fs::create_directories(dir_);
   }
   void TearDown() override { fs::remove_all(dir_); }
@@ -56,15 +42,18 @@ TEST_F(Cli, CheckConfigPrintsEffectiveConfig) {
   EXPECT_EQ(r.exit_code, 0) << r.output;
   EXPECT_NE(r.output.find("mode: optical_flow"), std::string::npos) << r.output;
   EXPECT_NE(r.output.find("type: px4"), std::string::npos) << r.output;
-  EXPECT_NE(r.output.find("flow_quality_min: 50"), std::string::npos) << r.output;  // default filled in
+  EXPECT_NE(r.output.find("flow_quality_min: 50"), std::string::npos)
+      << r.output;  // default filled in
 }
 
 TEST_F(Cli, CheckConfigFailsWithNamedFields) {
   const auto p = write("bad.yaml", "mode: vio\nfirmware: {type: inav}\ncamera: {fps: 999}\n");
   const auto r = run_cli("check-config " + p.string());
   EXPECT_EQ(r.exit_code, 1) << r.output;
-  EXPECT_NE(r.output.find("camera.fps: must be in [1, 240], got 999"), std::string::npos) << r.output;
-  EXPECT_NE(r.output.find("mode: 'vio' is not possible with firmware.type inav"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("camera.fps: must be in [1, 240], got 999"), std::string::npos)
+      << r.output;
+  EXPECT_NE(r.output.find("mode: 'vio' is not possible with firmware.type inav"), std::string::npos)
+      << r.output;
   const auto missing = run_cli("check-config " + (dir_ / "nope.yaml").string());
   EXPECT_EQ(missing.exit_code, 1);
   EXPECT_NE(missing.output.find("cannot open config file"), std::string::npos) << missing.output;
@@ -95,7 +84,8 @@ TEST_F(Cli, SimIsDeterministicFromTheSeed) {
   ASSERT_EQ(run_cli("sim --fast --quiet --duration 1 --seed 3 --json " + b.string()).exit_code, 0);
   auto ja = nlohmann::json::parse(*vn::read_file(a));
   auto jb = nlohmann::json::parse(*vn::read_file(b));
-  for (const char* key : {"frames", "imuSamples", "rangeReadings", "outputs", "validFlowOutputs", "velocityRmsMS"}) {
+  for (const char* key :
+       {"frames", "imuSamples", "rangeReadings", "outputs", "validFlowOutputs", "velocityRmsMS"}) {
     EXPECT_EQ(ja[key], jb[key]) << key;
   }
 }
@@ -117,7 +107,8 @@ TEST_F(Cli, SimWritesEurocDataset) {
   EXPECT_TRUE(fs::exists(out / "mav0/imu0/data.csv"));
   EXPECT_TRUE(fs::exists(out / "mav0/state_groundtruth_estimate0/data.csv"));
   int pngs = 0;
-  for (const auto& e : fs::directory_iterator(out / "mav0/cam0/data")) pngs += e.path().extension() == ".png" ? 1 : 0;
+  for (const auto& e : fs::directory_iterator(out / "mav0/cam0/data"))
+    pngs += e.path().extension() == ".png" ? 1 : 0;
   EXPECT_NEAR(pngs, 20, 1);
 }
 

@@ -2,8 +2,8 @@
 // IMU, rangefinder and ground truth plus a simulated FC's telemetry over a real loopback UDP
 // link; the folder plays back with monotonic stamps in every stream, replay scores it, and
 // SIGINT ends an open-ended recording cleanly.
-#include <gtest/gtest.h>
 #include <fcntl.h>
+#include <gtest/gtest.h>
 #include <spawn.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -19,6 +19,7 @@
 
 #include "capture/dataset_source.hpp"
 #include "core/fs.hpp"
+#include "support/run_cli.hpp"
 
 extern char** environ;
 
@@ -26,23 +27,8 @@ namespace {
 
 namespace fs = std::filesystem;
 
-struct CliRun {
-  int exit_code{-1};
-  std::string output;
-};
-
-CliRun run_cli(const std::string& args) {
-  const std::string cmd = std::string(VN_CLI_PATH) + " " + args + " 2>&1";
-  CliRun r;
-  FILE* pipe = ::popen(cmd.c_str(), "r");
-  if (pipe == nullptr) return r;
-  std::array<char, 4096> buf{};
-  size_t n = 0;
-  while ((n = std::fread(buf.data(), 1, buf.size(), pipe)) > 0) r.output.append(buf.data(), n);
-  const int status = ::pclose(pipe);
-  r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return r;
-}
+using vn::testing::CliRun;
+using vn::testing::run_cli;
 
 nlohmann::json read_json(const fs::path& p) {
   auto text = vn::read_file(p);
@@ -124,7 +110,8 @@ TEST_F(Record, SimRecordingPlaysBackInOrderAndReplayScoresIt) {
   EXPECT_LT(std::abs(last_tel - last_imu), 500'000'000) << last_tel << " vs " << last_imu;
 
   const fs::path json = dir_ / "replay.json";
-  const CliRun rep = run_cli("replay " + ds.string() + " --mode optical_flow --json " + json.string());
+  const CliRun rep =
+      run_cli("replay " + ds.string() + " --mode optical_flow --json " + json.string());
   ASSERT_EQ(rep.exit_code, 0) << rep.output;
   const auto j = read_json(json);
   EXPECT_TRUE(j["hasGroundTruth"].get<bool>());

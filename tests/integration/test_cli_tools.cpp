@@ -17,28 +17,13 @@
 #include "mavlink/link.hpp"
 #include "mavlink/link_url.hpp"
 #include "mavlink/sim_fc.hpp"
+#include "support/run_cli.hpp"
 
 namespace {
 
 namespace fs = std::filesystem;
 
-struct Run {
-  int exit_code{-1};
-  std::string output;
-};
-
-Run run_cli(const std::string& args) {
-  const std::string cmd = std::string(VN_CLI_PATH) + " " + args + " 2>&1";
-  Run r;
-  FILE* pipe = ::popen(cmd.c_str(), "r");
-  if (pipe == nullptr) return r;
-  std::array<char, 4096> buf{};
-  size_t n = 0;
-  while ((n = std::fread(buf.data(), 1, buf.size(), pipe)) > 0) r.output.append(buf.data(), n);
-  const int status = ::pclose(pipe);
-  r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return r;
-}
+using vn::testing::run_cli;
 
 uint16_t free_udp_port() {
   const int fd = ::socket(AF_INET, SOCK_DGRAM, 0);
@@ -55,8 +40,9 @@ uint16_t free_udp_port() {
 class Tools : public ::testing::Test {
  protected:
   void SetUp() override {
-    dir_ = fs::temp_directory_path() / ("vn_tools_" + std::to_string(::getpid()) + "_" +
-                                        ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    dir_ = fs::temp_directory_path() /
+           ("vn_tools_" + std::to_string(::getpid()) + "_" +
+            ::testing::UnitTest::GetInstance()->current_test_info()->name());
     fs::create_directories(dir_);
   }
   void TearDown() override { fs::remove_all(dir_); }
@@ -104,12 +90,14 @@ TEST_F(Tools, FcSetupWithNoAutopilotFailsClearly) {
                          " --mode optical_flow --timeout 0.2");
   EXPECT_EQ(r.exit_code, 1) << r.output;
   EXPECT_NE(r.output.find("answered none"), std::string::npos) << r.output;
-  const auto inav = run_cli("fc-setup --mavlink udp://127.0.0.1:1 --firmware inav --mode optical_flow");
+  const auto inav =
+      run_cli("fc-setup --mavlink udp://127.0.0.1:1 --firmware inav --mode optical_flow");
   EXPECT_EQ(inav.exit_code, 1) << inav.output;
 }
 
 TEST_F(Tools, MakeBoardWritesPngPdfAndTarget) {
-  const auto r = run_cli("calibrate --make-board --rows 4 --cols 4 --tag-size 0.035 --out " + dir_.string());
+  const auto r =
+      run_cli("calibrate --make-board --rows 4 --cols 4 --tag-size 0.035 --out " + dir_.string());
   ASSERT_EQ(r.exit_code, 0) << r.output;
   for (const char* f : {"aprilgrid.png", "aprilgrid.pdf", "aprilgrid.yaml"}) {
     EXPECT_TRUE(fs::exists(dir_ / f)) << f;
@@ -118,14 +106,16 @@ TEST_F(Tools, MakeBoardWritesPngPdfAndTarget) {
   auto yaml = vn::read_file(dir_ / "aprilgrid.yaml");
   ASSERT_TRUE(yaml);
   EXPECT_NE(yaml->find("tagRows: 4"), std::string::npos) << *yaml;
-  const auto too_big = run_cli("calibrate --make-board --rows 8 --cols 8 --tag-size 0.1 --out " + dir_.string());
+  const auto too_big =
+      run_cli("calibrate --make-board --rows 8 --cols 8 --tag-size 0.1 --out " + dir_.string());
   EXPECT_EQ(too_big.exit_code, 1);
   EXPECT_NE(too_big.output.find("does not fit"), std::string::npos) << too_big.output;
 }
 
 TEST_F(Tools, CalibrateRejectsBadBundle) {
   const auto bundle = dir_ / "bundle.json";
-  ASSERT_TRUE(vn::write_file_atomic(bundle, R"({"frames":[{"t_ns": 1, "png": "!!notbase64"}], "imu": []})"));
+  ASSERT_TRUE(vn::write_file_atomic(
+      bundle, R"({"frames":[{"t_ns": 1, "png": "!!notbase64"}], "imu": []})"));
   const auto r = run_cli("calibrate " + bundle.string() + " --out " + dir_.string());
   EXPECT_EQ(r.exit_code, 1) << r.output;
   EXPECT_FALSE(fs::exists(dir_ / "camchain.yaml"));
@@ -145,11 +135,14 @@ TEST_F(Tools, DetectOnAFakeTreeSuggestsOff) {
 
 TEST_F(Tools, ReplayOfASimDatasetScoresTheFlow) {
   const auto ds = dir_ / "ds";
-  ASSERT_EQ(run_cli("sim --duration 3 --trajectory straight --seed 4 --write-dataset " + ds.string()).exit_code, 0);
+  ASSERT_EQ(
+      run_cli("sim --duration 3 --trajectory straight --seed 4 --write-dataset " + ds.string())
+          .exit_code,
+      0);
   const auto json = dir_ / "replay.json";
   const auto svg = dir_ / "replay.svg";
-  const auto r = run_cli("replay " + ds.string() + " --mode optical_flow --json " + json.string() + " --plot " +
-                         svg.string());
+  const auto r = run_cli("replay " + ds.string() + " --mode optical_flow --json " + json.string() +
+                         " --plot " + svg.string());
   ASSERT_EQ(r.exit_code, 0) << r.output;
   auto text = vn::read_file(json);
   ASSERT_TRUE(text);
