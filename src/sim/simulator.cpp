@@ -39,7 +39,7 @@ Status validate(const SimOptions& o) {
         "(hover|straight|figure8|survey|yaw_spin|aggressive|hover_square|corridor_run|file:<path>)",
         o.trajectory);
   }
-  if (auto s = range_check("duration_s", o.duration_s, 0.001, 3600.0, "s"); !s) return s;
+  if (auto s = range_check("duration_s", o.duration_s, 0.001, 86400.0, "s"); !s) return s;
   if (auto s = range_check("height_m", o.height_m, 0.3, 10.0, "m"); !s) return s;
   if (auto s = range_check("speed_m_s", o.speed_m_s, 0.0, 5.0, "m/s"); !s) return s;
   if (auto s = range_check("yaw_rate_rad_s", o.yaw_rate_rad_s, -4.0, 4.0, "rad/s"); !s) return s;
