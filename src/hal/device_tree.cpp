@@ -23,7 +23,10 @@ std::optional<std::string> DeviceTree::to_system(const fs::path& host) const {
   const fs::path rel = h.lexically_relative(root);
   if (rel.empty() || *rel.begin() == "..") return std::nullopt;
   if (rel == ".") return std::string("/");
-  return "/" + rel.generic_string();
+  // Appended rather than `"/" + s`: GCC 12 at -O3 reports a false -Wrestrict on the operator+.
+  std::string out = rel.generic_string();
+  out.insert(out.begin(), '/');
+  return out;
 }
 
 fs::path DeviceTree::host_path(std::string_view system_path) const {
