@@ -1,0 +1,492 @@
+// VIO evaluation suite (issue 11 item 2): simulated sequences (images + IMU with noise, bias,
+// a camera-IMU time offset and motion blur) streamed through vio::VioEngine, scored against the
+// simulator's truth. Per sequence and seed: ATE RMSE after position+yaw (4-DOF) alignment, ATE
+// as % of the path, RPE at 8/16/24/32/40 m (DESIGN §9), the hover test's final error, fraction
+// of frames converged, resets, and the real-time factor (engine CPU time / sequence time, one
+// thread: CLOCK_THREAD_CPUTIME_ID around add_imu/add_range/add_frame only, OpenCV single
+// threaded). Baseline in the same process: IMU-only dead reckoning from the true initial state
+// on the same IMU samples, scored the same way ("VIO/IMU" ratio).
+//
+//   bench_vio_accuracy [--seeds 3] [--sequences a,b,c,d_fwd,d_down] [--width 640 --height 480]
+//                      [--camera-hz 20] [--imu-hz 200] [--quick]
+//                      [--trajectories /work/shared/data/trajectories] [--benchmark_filter=...]
+//
+// Sequences:
+//   a       room-scale flight along a real drone path (euroc_V1_01_easy.txt from --trajectories,
+//           default <repo>/../shared/data/trajectories; figure8 if absent), forward camera, room
+//   b       corridor_run (60 m) in a 3 m × 2.5 m × 80 m corridor, forward camera
+//   c       survey: downward camera + rangefinder over the floor, height sweeping 1–5 m
+//   d_fwd   hover_square (take off to 3 m, hover 60 s ±2.5 cm, 10 m square, hover 50 s),
+//           forward camera in a room whose front wall is 6 m ahead of the hover point
+//   d_down  the same flight, downward camera + rangefinder
+// Frames are rendered and fed one at a time (never held: 640×480×20 Hz×160 s would be ~1 GB).
+#include <benchmark/benchmark.h>
+#include <time.h>
+
+#include <CLI/CLI.hpp>
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <functional>
+#include <limits>
+#include <memory>
+#include <opencv2/core/utility.hpp>
+#include <optional>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "app/replay.hpp"
+#include "core/time.hpp"
+#include "sim/calibration.hpp"
+#include "sim/simulator.hpp"
+#include "vio/engine.hpp"
+
+#ifndef VN_SOURCE_DIR
+#define VN_SOURCE_DIR "."
+#endif
+
+namespace {
+
+using vn::Iso3;
+using vn::Mat3;
+using vn::Vec3;
+using vn::app::StampedPose;
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+constexpr double kInf = std::numeric_limits<double>::infinity();
+constexpr std::array<double, 5> kRpeSegments_m{8.0, 16.0, 24.0, 32.0, 40.0};
+
+struct BenchOptions {
+  int seeds{3};                                 // seeds per sequence (1, 2, ...)
+  std::string sequences{"a,b,c,d_fwd,d_down"};  // which sequences, comma separated
+  int width{640};                               // image width [px]; intrinsics scale with it
+  int height{480};                              // image height [px]
+  double camera_hz{20.0};                       // camera rate [Hz]
+  double imu_hz{200.0};                         // IMU rate [Hz]
+  bool quick{false};  // 1 seed, every sequence cut to 40 s (smoke test, not the table)
+  std::string trajectories{std::string(VN_SOURCE_DIR) + "/../shared/data/trajectories"};
+};
+
+struct Sequence {
+  std::string id;
+  std::string description;
+  bool hover_test{false};  // report the final error (the vehicle ends where it hovered first)
+  bool range{false};       // feed the rangefinder
+  std::function<void(vn::sim::SimOptions&)> setup;
+};
+
+struct RunResult {
+  std::string id;
+  uint64_t seed{0};
+  std::string error;  // non-empty: the run could not be made (message names why)
+  double duration_s{0.0};
+  double path_m{0.0};
+  int frames{0};
+  int outputs{0};
+  double ate_m{kNaN};
+  double ate_max_m{kNaN};
+  double ate_percent{kNaN};
+  std::array<vn::app::RpeResult, kRpeSegments_m.size()> rpe{};
+  double final_m{kNaN};  // first-pose (position+yaw) aligned end error
+  double converged_fraction{0.0};
+  int resets{0};
+  bool failed_state{false};
+  double rtf{kNaN};
+  double imu_only_ate_m{kNaN};
+  [[nodiscard]] bool diverged() const {
+    return resets > 0 || failed_state || !(ate_max_m < 2.0) || outputs == 0;
+  }
+};
+
+std::vector<RunResult> g_results;
+std::vector<std::string> g_notes;
+
+double thread_cpu_s() {
+  timespec ts{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
+}
+
+double yaw_of(const Mat3& r) {
+  return std::atan2(r(1, 0), r(0, 0));
+}
+
+// Strapdown integration of raw IMU samples (no bias knowledge) from a known initial state.
+class DeadReckoning {
+ public:
+  DeadReckoning(const Iso3& T_world_body, const Vec3& v_world, int64_t t_ns)
+      : r_(T_world_body.linear()), p_(T_world_body.translation()), v_(v_world), t_ns_(t_ns) {}
+  void add(const vn::ImuSample& s) {
+    if (s.t_sample_ns <= t_ns_) return;
+    const double dt = vn::ns_to_s(s.t_sample_ns - t_ns_);
+    const Vec3 a_world = r_ * s.accel_m_s2 + vn::sim::kGravityWorld;
+    p_ += v_ * dt + 0.5 * a_world * dt * dt;
+    v_ += a_world * dt;
+    r_ = r_ * vn::exp_so3(s.gyro_rad_s * dt);
+    t_ns_ = s.t_sample_ns;
+  }
+  [[nodiscard]] StampedPose pose() const {
+    Iso3 t = Iso3::Identity();
+    t.linear() = r_;
+    t.translation() = p_;
+    return {t_ns_, t};
+  }
+
+ private:
+  Mat3 r_;
+  Vec3 p_;
+  Vec3 v_;
+  int64_t t_ns_;
+};
+
+std::vector<Sequence> make_suite(const BenchOptions& bo) {
+  using vn::sim::SimOptions;
+  const std::filesystem::path euroc =
+      std::filesystem::path(bo.trajectories) / "euroc_V1_01_easy.txt";
+  const bool have_euroc = std::filesystem::exists(euroc);
+  if (!have_euroc) {
+    g_notes.push_back("a: " + euroc.string() +
+                      " not found: sequence a flies the built-in figure8 instead of the real path");
+  }
+  auto forward_room = [](SimOptions& o) {
+    o.T_body_cam = vn::sim::forward_T_body_cam();
+    o.scene.kind = "room";
+  };
+  std::vector<Sequence> s;
+  s.push_back({"a",
+               have_euroc ? "room, forward camera, EuRoC V1_01 path" : "room, forward, figure8",
+               false, false, [=](SimOptions& o) {
+                 forward_room(o);
+                 if (have_euroc) {
+                   o.trajectory = "file:" + euroc.string();
+                   o.duration_s = 3600.0;  // clipped to the file (145 s)
+                 } else {
+                   o.trajectory = "figure8";
+                   o.speed_m_s = 1.0;
+                   o.duration_s = 120.0;
+                 }
+                 o.height_m = 1.4;
+               }});
+  s.push_back(
+      {"b", "corridor 3x2.5x80 m, forward camera, 60 m run", false, false, [](SimOptions& o) {
+         o.T_body_cam = vn::sim::forward_T_body_cam();
+         o.scene.kind = "corridor";
+         o.trajectory = "corridor_run";
+         o.height_m = 1.3;
+         o.speed_m_s = 1.5;
+         vn::sim::TrajectoryParams p;
+         p.speed_m_s = o.speed_m_s;
+         o.duration_s = vn::sim::builtin_trajectory_end_s(o.trajectory, p);
+       }});
+  s.push_back(
+      {"c", "floor, downward camera + range, figure8 at 1-5 m", false, true, [](SimOptions& o) {
+         o.trajectory = "survey";
+         o.height_m = 3.0;
+         o.speed_m_s = 1.5;
+         o.duration_s = 90.0;
+       }});
+  auto hover = [](SimOptions& o) {
+    o.trajectory = "hover_square";
+    o.height_m = 3.0;
+    o.speed_m_s = 2.0;
+    vn::sim::TrajectoryParams p;
+    p.height_m = o.height_m;
+    p.speed_m_s = o.speed_m_s;
+    o.duration_s = vn::sim::builtin_trajectory_end_s(o.trajectory, p);
+  };
+  s.push_back({"d_fwd", "hover test, forward camera, room (wall 6 m ahead)", true, false,
+               [=](SimOptions& o) {
+                 hover(o);
+                 forward_room(o);
+                 o.scene.room_min_x_m = -16.0;
+                 o.scene.room_min_y_m = -7.0;
+                 o.scene.room_max_y_m = 7.0;
+               }});
+  s.push_back({"d_down", "hover test, downward camera + range", true, true,
+               [=](SimOptions& o) { hover(o); }});
+  return s;
+}
+
+RunResult run_one(const BenchOptions& bo, const Sequence& seq, uint64_t seed) {
+  RunResult res;
+  res.id = seq.id;
+  res.seed = seed;
+  vn::sim::SimOptions o;
+  o.seed = seed;
+  o.camera.width = bo.width;
+  o.camera.height = bo.height;
+  o.camera.fx = o.camera.fy = 400.0 * bo.width / 640.0;
+  o.camera.cx = 0.5 * (bo.width - 1);
+  o.camera.cy = 0.5 * (bo.height - 1);
+  o.camera_fps = bo.camera_hz;
+  o.imu_rate_hz = bo.imu_hz;
+  // A few ms of camera-IMU offset (the engine is given the calibrated value), different biases
+  // per seed, sensor noise and a 6 ms exposure rendered as 3 sub-frames of motion blur.
+  o.timeshift_cam_imu_s = 0.002 + 0.002 * static_cast<double>(seed % 3);
+  const double k = 1.0 + 0.5 * static_cast<double>((seed - 1) % 3);
+  const double sign = seed % 2 == 0 ? -1.0 : 1.0;
+  o.imu.gyro_bias_initial = sign * k * Vec3(0.003, -0.002, 0.001);
+  o.imu.accel_bias_initial = sign * k * Vec3(0.05, -0.04, 0.03);
+  o.render.image_noise_std = 2.0;
+  o.render.motion_blur_samples = 3;
+  o.render.exposure_s = 0.006;
+  seq.setup(o);
+  if (bo.quick) o.duration_s = std::min(o.duration_s, 40.0);
+  auto sim = vn::sim::Simulator::create(o);
+  if (!sim) {
+    res.error = sim.error().message;
+    return res;
+  }
+  const vn::CameraCalibration calib = vn::sim::calibration_of(o);
+  auto engine = vn::vio::VioEngine::create(vn::vio::VioOptions{}, calib);
+  if (!engine) {
+    res.error = engine.error().message;
+    return res;
+  }
+  const int64_t shift_ns = vn::s_to_ns(o.timeshift_cam_imu_s);
+  const int64_t imu_period_ns = vn::s_to_ns(1.0 / o.imu_rate_hz);
+  const auto truth0 = sim->truth_at(sim->start_ns());
+  DeadReckoning dr(truth0.T_world_body, truth0.v_world_m_s, sim->start_ns());
+  std::vector<StampedPose> est;
+  std::vector<StampedPose> gt;
+  std::vector<StampedPose> imu_only;
+  std::vector<StampedPose> imu_only_gt;
+  int converged = 0;
+  double cpu_s = 0.0;
+  int64_t first_ns = -1;
+  int64_t last_ns = -1;
+  while (auto sf = sim->next_frame()) {  // rendering is not timed
+    ++res.frames;
+    const int64_t t_imu = sf->frame.t_exposure_ns + shift_ns;
+    if (first_ns < 0) first_ns = sf->frame.t_exposure_ns;
+    last_ns = sf->frame.t_exposure_ns;
+    // What a driver would have delivered by the time the frame arrives: IMU a sample past the
+    // frame's IMU time, range up to it.
+    const auto imu = sim->imu_until(t_imu + imu_period_ns);
+    const auto range = seq.range ? sim->range_until(t_imu) : std::vector<vn::RangeReading>{};
+    const double c0 = thread_cpu_s();
+    for (const auto& s : imu) engine->add_imu(s);
+    for (const auto& r : range) engine->add_range(r);
+    const auto out = engine->add_frame(sf->frame);
+    cpu_s += thread_cpu_s() - c0;
+    for (const auto& s : imu) dr.add(s);
+    if (!out) continue;
+    ++res.outputs;
+    if (out->state == vn::EstimatorState::kConverged) ++converged;
+    if (out->state == vn::EstimatorState::kFailed) res.failed_state = true;
+    if (!out->T_world_body.matrix().allFinite()) {
+      res.failed_state = true;
+      continue;
+    }
+    est.push_back({out->t_ns, out->T_world_body});
+    gt.push_back({out->t_ns, sim->truth_at(out->t_ns).T_world_body});
+    const StampedPose b = dr.pose();
+    imu_only.push_back(b);
+    imu_only_gt.push_back({b.t_ns, sim->truth_at(b.t_ns).T_world_body});
+  }
+  res.resets = engine->reset_counter();
+  res.duration_s = vn::ns_to_s(last_ns - first_ns);
+  res.converged_fraction = res.frames > 0 ? static_cast<double>(converged) / res.frames : 0.0;
+  res.rtf = res.duration_s > 0.0 ? cpu_s / res.duration_s : kNaN;
+  for (size_t i = 1; i < gt.size(); ++i) {
+    res.path_m += (gt[i].T_world_body.translation() - gt[i - 1].T_world_body.translation()).norm();
+  }
+  if (est.size() >= 3) {
+    if (auto ate = vn::app::compute_ate_yaw(est, gt)) {
+      res.ate_m = ate->rmse_m;
+      res.ate_max_m = ate->max_m;
+      res.ate_percent = res.path_m > 0.0 ? 100.0 * ate->rmse_m / res.path_m : kNaN;
+    } else {
+      res.error = "ATE: " + ate.error().message;
+    }
+    if (auto base = vn::app::compute_ate_yaw(imu_only, imu_only_gt)) {
+      res.imu_only_ate_m = base->rmse_m;
+    }
+    for (size_t i = 0; i < kRpeSegments_m.size(); ++i) {
+      res.rpe[i] = vn::app::compute_rpe(est, gt, kRpeSegments_m[i]);
+    }
+    // End error with the estimate's world tied to the truth at the first output (yaw and
+    // position only): the drift a pilot sees after the flight, not hidden by a global fit.
+    const Iso3& e0 = est.front().T_world_body;
+    const Iso3& g0 = gt.front().T_world_body;
+    const Mat3 r = Eigen::AngleAxisd(yaw_of(g0.linear()) - yaw_of(e0.linear()), Vec3::UnitZ())
+                       .toRotationMatrix();
+    const Vec3 p_end =
+        r * (est.back().T_world_body.translation() - e0.translation()) + g0.translation();
+    res.final_m = (p_end - gt.back().T_world_body.translation()).norm();
+  }
+  return res;
+}
+
+void run_benchmark(benchmark::State& state, const BenchOptions& bo, const Sequence& seq,
+                   uint64_t seed) {
+  for (auto _ : state) {
+    RunResult r = run_one(bo, seq, seed);
+    if (!r.error.empty() && r.outputs == 0) {
+      state.SkipWithError(r.error.c_str());
+    }
+    state.counters["ate_m"] = r.ate_m;
+    state.counters["rtf"] = r.rtf;
+    state.counters["vio/imu"] = r.ate_m / r.imu_only_ate_m;
+    g_results.push_back(std::move(r));
+  }
+}
+
+std::string num(double v, int width, int precision) {
+  if (!std::isfinite(v)) return std::string(static_cast<size_t>(std::max(width, 1)) - 1, ' ') + "-";
+  char buf[48];
+  std::snprintf(buf, sizeof buf, "%*.*f", width, precision, v);
+  return buf;
+}
+
+void print_tables(const BenchOptions& bo, const std::vector<Sequence>& suite) {
+  std::printf("\nVIO accuracy: %dx%d, camera %.0f Hz, IMU %.0f Hz, %d seed(s)%s\n", bo.width,
+              bo.height, bo.camera_hz, bo.imu_hz, bo.seeds, bo.quick ? ", QUICK (40 s cap)" : "");
+  for (const auto& n : g_notes) std::printf("note: %s\n", n.c_str());
+  std::printf(
+      "\n%-7s %4s %6s %6s %4s | %7s %6s | %6s %6s %6s %6s %6s | %7s %6s %3s %5s | %9s %8s | %s\n",
+      "seq", "seed", "dur_s", "path_m", "out", "ATE_m", "ATE_%", "RPE8", "RPE16", "RPE24", "RPE32",
+      "RPE40", "final_m", "conv%", "rst", "RTF", "IMUonly_m", "VIO/IMU", "diverged");
+  bool any_skipped_rpe = false;
+  for (const auto& r : g_results) {
+    if (!r.error.empty() && r.outputs == 0) {
+      std::printf("%-7s %4llu  ERROR: %s\n", r.id.c_str(), static_cast<unsigned long long>(r.seed),
+                  r.error.c_str());
+      continue;
+    }
+    std::string rpe;
+    for (const auto& x : r.rpe) {
+      if (x.segments == 0) any_skipped_rpe = true;
+      rpe += " " + (x.segments > 0 ? num(x.trans_rmse_m, 6, 3) : std::string("     -"));
+    }
+    std::printf("%-7s %4llu %6.1f %6.1f %4d | %7s %6s |%s | %7s %6.1f %3d %5s | %9s %8s | %s%s\n",
+                r.id.c_str(), static_cast<unsigned long long>(r.seed), r.duration_s, r.path_m,
+                r.outputs, num(r.ate_m, 7, 3).c_str(), num(r.ate_percent, 6, 2).c_str(),
+                rpe.c_str(), num(r.final_m, 7, 3).c_str(), 100.0 * r.converged_fraction, r.resets,
+                num(r.rtf, 5, 3).c_str(), num(r.imu_only_ate_m, 9, 2).c_str(),
+                num(r.ate_m / r.imu_only_ate_m, 8, 4).c_str(), r.diverged() ? "YES" : "no",
+                r.error.empty() ? "" : ("  (" + r.error + ")").c_str());
+  }
+  std::printf(
+      "RPE columns: RMS translation error [m] of relative motion over that travelled "
+      "distance; '-' = path shorter than the segment (skipped)%s.\n",
+      any_skipped_rpe ? " — some were skipped" : "");
+  std::printf(
+      "final_m: end position error with the estimate tied to the truth at its first "
+      "output (position+yaw); conv%%: frames with state converged; diverged: a reset, "
+      "state failed, no output or an aligned error above 2 m.\n");
+
+  // Per sequence: worst over seeds, checked against the issue's targets.
+  std::printf("\n%-7s | %-48s | %9s %9s %9s %9s | %s\n", "seq", "description", "ATE_m max",
+              "ATE_% max", "final max", "RTF max", "VIO/IMU mean");
+  bool all_ok = true;
+  std::ostringstream targets;
+  for (const auto& seq : suite) {
+    double ate = 0, pct = 0, fin = 0, rtf = 0, ratio = 0;
+    int n = 0;
+    bool div = false;
+    for (const auto& r : g_results) {
+      if (r.id != seq.id) continue;
+      ++n;
+      ate = std::max(ate, std::isfinite(r.ate_m) ? r.ate_m : kInf);
+      pct = std::max(pct, std::isfinite(r.ate_percent) ? r.ate_percent : kInf);
+      fin = std::max(fin, std::isfinite(r.final_m) ? r.final_m : kInf);
+      rtf = std::max(rtf, std::isfinite(r.rtf) ? r.rtf : kInf);
+      ratio += r.ate_m / r.imu_only_ate_m;
+      div = div || r.diverged();
+    }
+    if (n == 0) continue;
+    std::printf("%-7s | %-48s | %9.3f %9.2f %9.3f %9.3f | %.4f\n", seq.id.c_str(),
+                seq.description.c_str(), ate, pct, fin, rtf, ratio / n);
+    auto check = [&](const std::string& what, bool ok) {
+      all_ok = all_ok && ok;
+      targets << "  " << seq.id << ": " << what << (ok ? "  met" : "  NOT met") << "\n";
+    };
+    if (!seq.hover_test) check("ATE <= 0.5 % of path (" + num(pct, 0, 2) + " %)", pct <= 0.5);
+    if (seq.id == "a") check("ATE <= 0.10 m room-scale (" + num(ate, 0, 3) + " m)", ate <= 0.10);
+    if (seq.id == "d_fwd") check("final <= 0.3 m (" + num(fin, 0, 3) + " m)", fin <= 0.3);
+    if (seq.id == "d_down") check("final <= 0.10 m (" + num(fin, 0, 3) + " m)", fin <= 0.10);
+    check("no divergence in any seed", !div);
+    check("RTF <= 0.3 (" + num(rtf, 0, 3) + ")", rtf <= 0.3);
+  }
+  std::printf("\ntargets (issue 11, worst seed):\n%s", targets.str().c_str());
+  std::printf("all targets: %s\n", all_ok ? "met" : "NOT met");
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  BenchOptions bo;
+  CLI::App app{"VIO accuracy suite on simulated sequences (issue 11)"};
+  app.allow_extras();  // --benchmark_* go to Google Benchmark
+  app.add_option("--seeds", bo.seeds, "seeds per sequence")->check(CLI::Range(1, 100));
+  app.add_option("--sequences", bo.sequences, "comma-separated: a,b,c,d_fwd,d_down (d = both)");
+  app.add_option("--width", bo.width, "image width [px]")->check(CLI::Range(64, 4096));
+  app.add_option("--height", bo.height, "image height [px]")->check(CLI::Range(48, 4096));
+  app.add_option("--camera-hz", bo.camera_hz, "camera rate [Hz]")->check(CLI::Range(1.0, 240.0));
+  app.add_option("--imu-hz", bo.imu_hz, "IMU rate [Hz]")->check(CLI::Range(200.0, 1000.0));
+  app.add_flag("--quick", bo.quick, "1 seed, 40 s per sequence (smoke test)");
+  app.add_option("--trajectories", bo.trajectories, "folder of real flight trajectories");
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  }
+  if (bo.quick && app.count("--seeds") == 0) bo.seeds = 1;
+  std::vector<std::string> rest{argv[0]};
+  for (const auto& x : app.remaining()) rest.push_back(x);
+  std::vector<char*> bargv;
+  for (auto& x : rest) bargv.push_back(x.data());
+  int bargc = static_cast<int>(bargv.size());
+
+  std::vector<std::string> wanted;
+  {
+    std::stringstream ss(bo.sequences);
+    std::string item;
+    while (std::getline(ss, item, ',')) {
+      if (item == "d") {
+        wanted.emplace_back("d_fwd");
+        wanted.emplace_back("d_down");
+      } else if (!item.empty()) {
+        wanted.push_back(item);
+      }
+    }
+  }
+  const std::vector<Sequence> all = make_suite(bo);
+  std::vector<Sequence> suite;
+  for (const auto& w : wanted) {
+    auto it = std::find_if(all.begin(), all.end(), [&](const Sequence& s) { return s.id == w; });
+    if (it == all.end()) {
+      std::fprintf(stderr, "--sequences: unknown '%s' (a,b,c,d,d_fwd,d_down)\n", w.c_str());
+      return 2;
+    }
+    suite.push_back(*it);
+  }
+  cv::setNumThreads(1);  // the engine's CPU time is one thread's; rendering shares it
+  // Keep the wall textures alive across runs (the procedural cache only holds live textures).
+  std::vector<std::shared_ptr<const vn::sim::GroundTexture>> held;
+  for (uint64_t i = 0; i < 6; ++i) {
+    held.push_back(vn::sim::procedural_ground_texture(vn::sim::SceneOptions{}.wall_texture_seed + i,
+                                                      vn::sim::SceneOptions{}.wall_detail_weight));
+  }
+  for (const auto& seq : suite) {
+    for (int s = 1; s <= bo.seeds; ++s) {
+      const std::string name = seq.id + "/seed" + std::to_string(s);
+      benchmark::RegisterBenchmark(name.c_str(),
+                                   [&bo, seq, s](benchmark::State& st) {
+                                     run_benchmark(st, bo, seq, static_cast<uint64_t>(s));
+                                   })
+          ->Iterations(1)
+          ->Unit(benchmark::kSecond);
+    }
+  }
+  benchmark::Initialize(&bargc, bargv.data());
+  if (benchmark::ReportUnrecognizedArguments(bargc, bargv.data())) return 1;
+  benchmark::RunSpecifiedBenchmarks();
+  print_tables(bo, suite);
+  benchmark::Shutdown();
+  return 0;
+}
