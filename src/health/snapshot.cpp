@@ -50,6 +50,8 @@ nlohmann::json to_json(const HealthSnapshot& s) {
   j["detectedRangefinderDriver"] = or_null(s.detected_rangefinder_driver);
   j["estimatorFeatureCount"] = or_null(s.estimator_feature_count);
   j["estimatorDriftEstimateM"] = or_null(s.estimator_drift_estimate_m);
+  j["fcLinkAlive"] = or_null(s.fc_link_alive);
+  j["fcHeartbeatAgeMs"] = or_null(s.fc_heartbeat_age_ms);
   return j;
 }
 

@@ -40,6 +40,9 @@ struct HealthSnapshot {
   std::optional<std::string> detected_rangefinder_driver;  ///< driver found by probing
   std::optional<int> estimator_feature_count;              ///< features tracked now
   std::optional<double> estimator_drift_estimate_m;        ///< estimator's own drift guess
+  // Beyond DESIGN §4 (issue 12): whether the flight controller is still heard.
+  std::optional<bool> fc_link_alive;          ///< the pre-arm fc_link check passes
+  std::optional<double> fc_heartbeat_age_ms;  ///< since the FC autopilot's last HEARTBEAT [ms]
 };
 
 /// vioQuality 0–100 from the estimator's own figures: 0 unless converging/converged; otherwise

@@ -73,7 +73,7 @@ SyncSample ClockAlign::on_reply(const Timesync& reply, int64_t now_ns) {
 }
 
 std::optional<int64_t> ClockAlign::fc_to_local_ns(int64_t fc_ns) const {
-  if (!valid()) return std::nullopt;
+  if (!valid() || jump_pending()) return std::nullopt;
   return fc_ns - offset_ns();
 }
 

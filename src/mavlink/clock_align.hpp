@@ -55,9 +55,15 @@ class ClockAlign {
   [[nodiscard]] int64_t offset_ns() const { return static_cast<int64_t>(offset_ns_); }
   /// Typical round trip [ns].
   [[nodiscard]] int64_t rtt_ns() const { return static_cast<int64_t>(rtt_ns_); }
-  /// The mapping encoders use.
-  [[nodiscard]] TimeMap time_map() const { return TimeMap{offset_ns(), valid()}; }
-  /// Local monotonic ns of an FC time in ns, or nullopt before convergence.
+  /// True while far samples wait for confirmation: the FC clock may have jumped, so the old
+  /// offset is not trusted (a 10 s step mapped with it puts every FC sample 10 s off).
+  [[nodiscard]] bool jump_pending() const { return far_count_ > 0; }
+  /// The mapping encoders use (invalid while a jump is pending).
+  [[nodiscard]] TimeMap time_map() const {
+    return TimeMap{offset_ns(), valid() && !jump_pending()};
+  }
+  /// Local monotonic ns of an FC time in ns, or nullopt before convergence or while a jump is
+  /// pending.
   [[nodiscard]] std::optional<int64_t> fc_to_local_ns(int64_t fc_ns) const;
   /// Counters.
   [[nodiscard]] const ClockAlignStats& stats() const { return stats_; }

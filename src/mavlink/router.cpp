@@ -1,5 +1,7 @@
 #include "mavlink/router.hpp"
 
+#include <algorithm>
+
 namespace vn::mavlink {
 
 uint8_t component_state(std::optional<EstimatorState> state, int64_t bad_since_ns,
@@ -66,15 +68,17 @@ Refusal Router::publish(const EstimatorOutput& out, const RangeReading* companio
                         int64_t now_ns) {
   std::lock_guard<std::mutex> lock(mutex_);
   Component* c = out.output_mode == OutputMode::kVio ? &vio_ : &flow_;
-  if (out.output_mode != OutputMode::kNone) {
-    c->active = true;
-    note_state(*c, out.state, now_ns);
-  }
+  if (out.output_mode != OutputMode::kNone) c->active = true;
   std::optional<int16_t> temperature;
   if (imu_temperature_cdegC_ && now_ns - imu_temperature_t_ns_ <= options_.temperature_max_age_ns) {
     temperature = imu_temperature_cdegC_;
   }
   const Encoded e = encoder_.encode(out, companion_range, now_ns, clock_.time_map(), temperature);
+  // An output too old (or from the future) to send is no sign of life: the heartbeat must not
+  // stay ACTIVE while the FC gets nothing (e.g. camera stamps that fell a second behind).
+  if (out.output_mode != OutputMode::kNone && !refusal_is_staleness(e.refusal)) {
+    note_state(*c, out.state, now_ns);
+  }
   for (const Message& m : e.messages) send_message(*c, m);
   for (const auto& raw : e.raw) {
     ++stats_.raw_out;
@@ -92,6 +96,8 @@ void Router::send_heartbeat(Component& c, int64_t now_ns, bool shutting_down) {
   hb.system_status = component_state(c.state, c.bad_since_ns, c.last_output_ns, now_ns,
                                      options_.critical_after_ns, shutting_down);
   hb.mavlink_version = 3;  // MAVLink 2 protocol version field
+  c.last_status = hb.system_status;
+  c.last_heartbeat_ns = now_ns;
   send_message(c, hb);
   ++stats_.heartbeats;
 }
@@ -100,7 +106,14 @@ void Router::tick(int64_t now_ns) {
   std::lock_guard<std::mutex> lock(mutex_);
   if (options_.encoder.firmware == Firmware::kInav) return;  // an MSP link carries no MAVLink
   for (Component* c : {&flow_, &vio_}) {
-    if (!c->active || now_ns < c->next_heartbeat_ns) continue;
+    if (!c->active) continue;
+    bool due = now_ns >= c->next_heartbeat_ns;
+    if (!due && options_.heartbeat_on_change && c->last_status &&
+        now_ns - c->last_heartbeat_ns >= options_.heartbeat_change_min_gap_ns) {
+      due = component_state(c->state, c->bad_since_ns, c->last_output_ns, now_ns,
+                            options_.critical_after_ns, false) != *c->last_status;
+    }
+    if (!due) continue;
     send_heartbeat(*c, now_ns, false);
     c->next_heartbeat_ns = now_ns + options_.heartbeat_interval_ns;
   }
@@ -159,8 +172,20 @@ void Router::on_bytes(std::span<const uint8_t> bytes, int64_t now_ns) {
         ++stats_.inbound_foreign;
         return;
       }
+      if (stats_.last_inbound_ns >= 0) {
+        const int64_t gap = now_ns - stats_.last_inbound_ns;
+        stats_.inbound_gap_ns = stats_.inbound_gap_ns < 0
+                                    ? gap
+                                    : stats_.inbound_gap_ns + (gap - stats_.inbound_gap_ns) / 8;
+      }
+      stats_.last_inbound_ns = now_ns;
       auto msg = decode(f);
       if (!msg) return;  // valid frame of a type we do not decode
+      if (const auto* hb = std::get_if<Heartbeat>(&*msg);
+          hb && hb->autopilot != MAV_AUTOPILOT_INVALID) {
+        stats_.last_fc_heartbeat_ns =
+            now_ns;  // a peer companion's heartbeat says nothing of the FC
+      }
       if (const auto* ts = std::get_if<Timesync>(&*msg)) {
         // A request for us (or broadcast) is answered with our monotonic clock: PX4 estimates
         // its offset to us from these and converts our time_usec stamps with it (sync_stamp).
@@ -174,7 +199,10 @@ void Router::on_bytes(std::span<const uint8_t> bytes, int64_t now_ns) {
             ++stats_.timesync_answers;
           }
         } else {
-          (void)clock_.on_reply(*ts, now_ns);
+          if (clock_.on_reply(*ts, now_ns) == SyncSample::kJumpPending) {
+            next_timesync_ns_ =
+                std::min(next_timesync_ns_, now_ns + options_.timesync_jump_retry_ns);
+          }
         }
       }
       if (const auto* raw = std::get_if<RawImu>(&*msg); raw && raw->temperature_cdegC != 0) {

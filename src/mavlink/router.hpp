@@ -31,7 +31,14 @@ struct RouterOptions {
   bool flow_component{true};       ///< emit heartbeats for the flow component from the start
   bool vio_component{false};       ///< emit heartbeats for the VIO component from the start
   int64_t heartbeat_interval_ns{1 * kNsPerSec};  ///< 1 Hz per component
-  int64_t timesync_interval_ns{1 * kNsPerSec};   ///< 1 Hz
+  /// Send a heartbeat as soon as a component's status changes (not at the next 1 Hz slot), so
+  /// the FC hears of a fault within a tick; at most one such extra heartbeat per this interval.
+  bool heartbeat_on_change{false};
+  int64_t heartbeat_change_min_gap_ns{200 * kNsPerMs};  ///< spacing of on-change heartbeats
+  int64_t timesync_interval_ns{1 * kNsPerSec};          ///< 1 Hz
+  /// While a clock jump waits for confirmation, ask again this soon (the mapping is unusable
+  /// until then; at 1 Hz a 10 s FC clock step would take 3 s to confirm).
+  int64_t timesync_jump_retry_ns{50 * kNsPerMs};
   int64_t critical_after_ns{2 * kNsPerSec};  ///< degraded/failed (or silent) this long → CRITICAL
   int64_t temperature_max_age_ns{2 * kNsPerSec};  ///< an IMU temperature older than this is unknown
   EncoderOptions encoder;                         ///< dialect encoder settings
@@ -49,13 +56,18 @@ struct RxMeta {
 
 /// Counters of a router.
 struct RouterStats {
-  uint64_t frames_out{0};         ///< MAVLink frames handed to the sink
-  uint64_t raw_out{0};            ///< pre-framed (MSP) frames handed to the sink
-  uint64_t sink_dropped{0};       ///< frames the sink refused or displaced
-  uint64_t heartbeats{0};         ///< HEARTBEATs sent
-  uint64_t timesync_answers{0};   ///< FC TIMESYNC requests answered
-  uint64_t inbound_delivered{0};  ///< messages passed to subscribers
-  uint64_t inbound_foreign{0};    ///< frames ignored because they were not from the FC's system
+  uint64_t frames_out{0};            ///< MAVLink frames handed to the sink
+  uint64_t raw_out{0};               ///< pre-framed (MSP) frames handed to the sink
+  uint64_t sink_dropped{0};          ///< frames the sink refused or displaced
+  uint64_t heartbeats{0};            ///< HEARTBEATs sent
+  uint64_t timesync_answers{0};      ///< FC TIMESYNC requests answered
+  uint64_t inbound_delivered{0};     ///< messages passed to subscribers
+  uint64_t inbound_foreign{0};       ///< frames ignored because they were not from the FC's system
+  int64_t last_inbound_ns{-1};       ///< arrival of the newest valid frame from the FC's system
+  int64_t last_fc_heartbeat_ns{-1};  ///< arrival of the newest HEARTBEAT from the FC's autopilot
+  /// Typical gap between frames from the FC's system [ns] (smoothed; -1 until two arrived): tells
+  /// a link that streams telemetry (ms) from one carrying only 1 Hz heartbeats.
+  int64_t inbound_gap_ns{-1};
 };
 
 /// Router options from the service config: ids, components for the mode, encoder_options().
@@ -66,6 +78,11 @@ RouterOptions router_options(const vn::Config& config);
 uint8_t component_state(std::optional<EstimatorState> state, int64_t bad_since_ns,
                         int64_t last_output_ns, int64_t now_ns, int64_t critical_after_ns,
                         bool shutting_down);
+
+/// True for refusals that mean the output was too old or too new to describe the present.
+inline bool refusal_is_staleness(Refusal r) {
+  return r == Refusal::kStaleSample || r == Refusal::kFutureSample;
+}
 
 /// Encodes, stamps and hands frames to a sink (normally Link::send); parses what comes back.
 class Router {
@@ -122,6 +139,8 @@ class Router {
     int64_t bad_since_ns{-1};
     int64_t last_output_ns{-1};
     int64_t next_heartbeat_ns{0};
+    std::optional<uint8_t> last_status;  // system_status of the last heartbeat sent
+    int64_t last_heartbeat_ns{-1};
   };
   void send_message(Component& c, const Message& msg);
   void send_heartbeat(Component& c, int64_t now_ns, bool shutting_down);

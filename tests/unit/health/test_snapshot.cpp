@@ -32,7 +32,9 @@ const char* const kKeys[] = {"opticalFlowSupported",
                              "detectedCameraCount",
                              "detectedRangefinderDriver",
                              "estimatorFeatureCount",
-                             "estimatorDriftEstimateM"};
+                             "estimatorDriftEstimateM",
+                             "fcLinkAlive",
+                             "fcHeartbeatAgeMs"};
 
 TEST(HealthSnapshot, EveryDesignFieldPresentAndNullWhenUnknown) {
   const auto j = to_json(HealthSnapshot{});

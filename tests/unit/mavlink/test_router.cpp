@@ -71,9 +71,15 @@ TEST(ClockAlign, SingleFarSampleIsIgnoredButAConfirmedJumpResets) {
   EXPECT_EQ(rebooted.run(ca, 30 * kNsPerSec), SyncSample::kJumpPending);
   EXPECT_EQ(rebooted.run(ca, 31 * kNsPerSec), SyncSample::kJumpPending);
   EXPECT_EQ(ca.offset_ns(), 7 * kNsPerSec);  // not yet
+  // …and the old offset is not handed out meanwhile: it may be 100 s wrong.
+  EXPECT_TRUE(ca.jump_pending());
+  EXPECT_FALSE(ca.time_map().valid);
+  EXPECT_FALSE(ca.fc_to_local_ns(40 * kNsPerSec).has_value());
   EXPECT_EQ(rebooted.run(ca, 32 * kNsPerSec), SyncSample::kJumpReset);
   EXPECT_EQ(ca.offset_ns(), -93 * kNsPerSec);
   EXPECT_TRUE(ca.valid());
+  EXPECT_TRUE(ca.time_map().valid);
+  EXPECT_FALSE(ca.jump_pending());
   EXPECT_EQ(ca.stats().jumps, 1u);
 }
 
@@ -187,6 +193,55 @@ TEST(Router, HeartbeatsAt1HzWithStatusFromHealthAndTermination) {
   for (const auto& [f, m] : cap.got) seqs.push_back(f.seq);
   for (size_t i = 1; i < seqs.size(); ++i)
     EXPECT_EQ(seqs[i], static_cast<uint8_t>(seqs[i - 1] + 1));
+}
+
+TEST(Router, OnChangeHeartbeatTellsTheFcOfAFaultWithinATick) {
+  Capture cap;
+  RouterOptions o;
+  o.critical_after_ns = 500 * kMs;
+  o.heartbeat_on_change = true;
+  Router router(o, cap.sink());
+  const int64_t t = 1 * kNsPerSec;
+  router.publish(flow_at(t, EstimatorState::kConverged), nullptr, t);
+  router.tick(t);  // scheduled: ACTIVE
+  // Outputs stop at t: silent for 0.5 s → CRITICAL, sent on the 50 ms tick that sees it, not at
+  // the next 1 Hz slot (t + 1 s).
+  for (int64_t ti = t + 50 * kMs; ti <= t + 900 * kMs; ti += 50 * kMs) router.tick(ti);
+  auto hbs = cap.all<Heartbeat>();
+  ASSERT_EQ(hbs.size(), 2u);
+  EXPECT_EQ(hbs[0].second.system_status, MAV_STATE_ACTIVE);
+  EXPECT_EQ(hbs[1].second.system_status, MAV_STATE_CRITICAL);
+  // Back to good output: ACTIVE goes out at once too (after the 200 ms spacing).
+  router.publish(flow_at(t + 950 * kMs, EstimatorState::kConverged), nullptr, t + 950 * kMs);
+  router.tick(t + 950 * kMs);
+  hbs = cap.all<Heartbeat>();
+  ASSERT_EQ(hbs.size(), 3u);
+  EXPECT_EQ(hbs[2].second.system_status, MAV_STATE_ACTIVE);
+  // No change: nothing until the 1 Hz slot (1 s after the last one).
+  for (int64_t ti = t + 1000 * kMs; ti < t + 1950 * kMs; ti += 50 * kMs) {
+    router.publish(flow_at(ti, EstimatorState::kConverged), nullptr, ti);
+    router.tick(ti);
+  }
+  EXPECT_EQ(cap.all<Heartbeat>().size(), 3u);
+  router.tick(t + 1950 * kMs);
+  EXPECT_EQ(cap.all<Heartbeat>().size(), 4u);
+}
+
+TEST(Router, InboundCountersTellHeartbeatsFromTraffic) {
+  Capture cap;
+  Router router({}, cap.sink());
+  EXPECT_EQ(router.stats().last_inbound_ns, -1);
+  Heartbeat fc;
+  fc.autopilot = MAV_AUTOPILOT_ARDUPILOTMEGA;
+  router.on_bytes(encode(fc, FrameHeader{0, 1, 1}), 10 * kMs);
+  Heartbeat peer;  // another companion on the FC's system: not the FC
+  peer.autopilot = MAV_AUTOPILOT_INVALID;
+  router.on_bytes(encode(peer, FrameHeader{0, 1, 191}), 20 * kMs);
+  router.on_bytes(encode(Heartbeat{}, FrameHeader{0, 7, 1}), 25 * kMs);  // foreign system
+  const auto st = router.stats();
+  EXPECT_EQ(st.last_fc_heartbeat_ns, 10 * kMs);
+  EXPECT_EQ(st.last_inbound_ns, 20 * kMs);
+  EXPECT_EQ(st.inbound_gap_ns, 10 * kMs);
 }
 
 TEST(Router, VioGoesOutOnItsOwnComponentAndFlowOnTheFlowComponent) {
