@@ -144,6 +144,8 @@ struct Service::Impl {
   std::deque<int64_t> imu_sample_ns;
   std::optional<int64_t> last_valid_range_ns;
   std::optional<int64_t> last_frame_ns;
+  std::string camera_problem;  // the primary camera's error while it is down ("" = delivering)
+  std::atomic<int64_t> last_imu_rx_ns{-1};  // arrival of the newest IMU sample (any source)
   int64_t bad_since_ns{-1};
   std::deque<double> lat_est_ms, lat_link_ms;
   PipelineStats stats;
@@ -197,6 +199,10 @@ struct Service::Impl {
     return r;
   }
   void push_imu(const ImuSample& s) {
+    const int64_t now = clock.now_ns();
+    // A sample from the future (an FC clock mapped wrongly) would hold back every real one after.
+    if (s.t_sample_ns > now + 100 * kNsPerMs) return;
+    last_imu_rx_ns = now;
     std::lock_guard lock(imu_mutex);
     if (!imu_queue.empty() && s.t_sample_ns <= imu_queue.back().t_sample_ns) return;
     imu_queue.push_back(s);
@@ -333,6 +339,7 @@ Status Service::Impl::start() {
   // Ids, components for the mode and per-stream rates (mavlink.rates) from the config.
   mavlink::RouterOptions ro = mavlink::router_options(*config);
   ro.critical_after_ns = opt.critical_after_ns;
+  ro.heartbeat_on_change = true;  // a fault reaches the FC now, not at the next 1 Hz slot
   if (!opt.mirror_url.empty()) {
     auto mu = mavlink::parse_link_url(opt.mirror_url);
     if (!mu) return fail(ErrorCode::kInvalidArgument, "--mirror: {}", mu.error().message);
@@ -535,11 +542,36 @@ void Service::Impl::bus_log(const std::string& level, const std::string& msg) {
 
 void Service::Impl::capture_loop(capture::CameraSource& camera, int camera_id) {
   const auto slot = static_cast<std::size_t>(camera_id);
+  const auto note_problem = [&](std::string problem) {
+    if (camera_id != 0) return;
+    std::lock_guard lock(state_mutex);
+    camera_problem = std::move(problem);
+  };
+  bool down = false;  // the source failed: reopen it until it delivers again (unplug/replug)
+  int64_t retry_ns = 0;
   while (!stopping) {
+    if (down) {
+      if (clock.now_ns() < retry_ns) {
+        std::this_thread::sleep_for(std::chrono::milliseconds(20));
+        continue;
+      }
+      camera.close();
+      if (auto o = camera.open(); !o) {
+        note_problem(fmt::format("{}: {} (reopening)", camera.name(), o.error().message));
+        retry_ns = clock.now_ns() + opt.camera_retry_ns;
+        continue;
+      }
+      down = false;
+      bus_log("info", fmt::format("capture {}: reopened", camera.name()));
+    }
     auto r = camera.next(100);
     if (!r) {
-      bus_log("error", fmt::format("capture {}: {}", camera.name(), r.error().message));
-      return;
+      // Not the end of the service: the camera may come back (a loose cable, a driver reset).
+      bus_log("error", fmt::format("capture {}: {} (reopening)", camera.name(), r.error().message));
+      note_problem(fmt::format("{}: {}", camera.name(), r.error().message));
+      down = true;
+      retry_ns = clock.now_ns() + opt.camera_retry_ns;
+      continue;
     }
     if (!*r) {
       if (camera.exhausted()) return;
@@ -554,6 +586,7 @@ void Service::Impl::capture_loop(capture::CameraSource& camera, int camera_id) {
       std::lock_guard lock(frame_mutex);
       std::lock_guard slock(state_mutex);
       ++stats.frames_captured;
+      if (camera_id == 0) camera_problem.clear();
       if (pending_frame[slot]) ++stats.frames_dropped;  // the estimator takes the newest frame
       pending_frame[slot] = std::move(f);
     }
@@ -665,15 +698,19 @@ void Service::Impl::estimate_one(Frame& frame, int64_t& last_range_fed_ns) {
   if (!out) return;
   ++stats.outputs;
   if (refusal == mavlink::Refusal::kNone) ++stats.published;
+  // Liveness (pre-arm, heartbeat, rate) counts only outputs fresh enough to be sent.
+  const bool stale = mavlink::refusal_is_staleness(refusal);
+  if (stale) ++stats.refused_stale;
   // Hybrid: each record carries its own half's state; the service is judged on the worse.
   const EstimatorState judged =
       running_mode.load() == Mode::kHybridOfPlusVio ? est->state() : out->state;
   const bool bad = judged == EstimatorState::kDegraded || judged == EstimatorState::kFailed;
-  bad_since_ns = bad ? (bad_since_ns < 0 ? t_done : bad_since_ns) : -1;
+  if (!stale) bad_since_ns = bad ? (bad_since_ns < 0 ? t_done : bad_since_ns) : -1;
   last_output = *out;
   if (out->flow) last_flow_output = *out;
   if (out->vio || out->extras.count("vio_engine_running") != 0) last_vio_output = *out;
   if (out->vio && refusal == mavlink::Refusal::kNone) last_vio_pose_ns = t_link;
+  if (stale) return;
   last_output_ns = t_done;
   if (out->flow) flow_output_ns.push_back(t_done);
   while (flow_output_ns.size() > 400) flow_output_ns.pop_front();
@@ -695,7 +732,9 @@ void Service::Impl::health_loop() {
     const int64_t now = clock.now_ns();
     router->tick(now);
     const auto tm = router->time_map();
-    if (tm.valid) fc_clock.set_offset_ns(-tm.offset_ns);
+    // Invalid (no TIMESYNC yet, or a clock jump being confirmed): FC samples wait rather than
+    // being mapped with an offset that may be seconds wrong.
+    fc_clock.set_offset_ns(tm.valid ? std::optional<int64_t>(-tm.offset_ns) : std::nullopt);
     // Auto-flip, live: optical_flow without a healthy, fresh rangefinder runs degraded (and
     // flips back). Give the rangefinder a second after start before judging it.
     if (now - start_ns > kNsPerSec) {
@@ -787,6 +826,18 @@ health::HealthSnapshot Service::Impl::build_snapshot(int64_t now) const {
       rate_hz(imu_sample_ns, imu_sample_ns.empty() ? now : imu_sample_ns.back(), 2 * kNsPerSec);
   s.flow_rate_hz = rate_hz(flow_output_ns, now, 2 * kNsPerSec);
   in.pipeline_running = !stopping && last_frame_ns && now - *last_frame_ns < 500 * kNsPerMs;
+  in.last_frame_ns = last_frame_ns;
+  in.camera_problem = camera_problem;
+  if (const int64_t t = last_imu_rx_ns.load(); t >= 0) in.last_imu_ns = t;
+  if (router) {
+    const auto rs = router->stats();
+    if (rs.last_fc_heartbeat_ns >= 0) {
+      in.last_fc_heartbeat_ns = rs.last_fc_heartbeat_ns;
+      s.fc_heartbeat_age_ms = static_cast<double>(now - rs.last_fc_heartbeat_ns) / 1e6;
+    }
+    if (rs.last_inbound_ns >= 0) in.last_fc_frame_ns = rs.last_inbound_ns;
+    if (rs.inbound_gap_ns > 0) in.fc_frame_gap_ns = rs.inbound_gap_ns;
+  }
   in.last_output_ns = last_output_ns;
   in.estimator_state = static_cast<EstimatorState>(est_state.load());
   in.last_range_ns = last_valid_range_ns;
@@ -828,6 +879,8 @@ health::HealthSnapshot Service::Impl::build_snapshot(int64_t now) const {
   health::PreArmOptions po;
   po.flow_quality_min = config->flow_quality_min;
   s.pre_arm_report = health::evaluate_prearm(in, po);
+  // Judged by the same rule in every mode (off has no checks to carry it).
+  s.fc_link_alive = health::check_fc_link(in, po).severity == health::CheckSeverity::kOk;
   return s;
 }
 
@@ -840,11 +893,22 @@ nlohmann::json Service::Impl::health_json() const {
       {"framesDropped", stats.frames_dropped},
       {"outputs", stats.outputs},
       {"published", stats.published},
+      {"refusedStale", stats.refused_stale},
       {"estimatorSwaps", stats.estimator_swaps},
       {"latencyExposureToEstimateMs", stats.latency.exposure_to_estimate_ms},
       {"latencyEstimateToLinkMs", stats.latency.estimate_to_link_ms},
       {"latencyExposureToLinkMaxMs", stats.latency.exposure_to_link_ms_max},
   };
+  if (router) {
+    // The FC clock mapping (TIMESYNC): how inbound FC stamps are read right now.
+    const auto tm = router->time_map();
+    const auto cs = router->clock_stats();
+    j["timesync"] = {{"valid", tm.valid},
+                     {"offsetMs", tm.valid ? nlohmann::json(static_cast<double>(tm.offset_ns) / 1e6)
+                                           : nlohmann::json(nullptr)},
+                     {"accepted", cs.accepted},
+                     {"jumps", cs.jumps}};
+  }
   const Mode running = running_mode.load();
   if (is_vio_mode(running)) {
     // What the autopilot is (not) getting from VIO right now, and why.
@@ -945,6 +1009,12 @@ int Service::run_until_signal(const std::function<bool()>& until) {
 }
 
 nlohmann::json Service::health() {
+  // Built now, not the last 1 Hz tick: a fault shows in the API within the gate's own thresholds.
+  auto snap = impl_->build_snapshot(impl_->clock.now_ns());
+  {
+    std::lock_guard lock(impl_->state_mutex);
+    impl_->snapshot = std::move(snap);
+  }
   return impl_->health_json();
 }
 

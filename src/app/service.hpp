@@ -94,11 +94,13 @@ struct ServiceOptions {
   std::string http_token;         ///< bearer token; empty = read config.http.token_file
   std::string web_root;           ///< dashboard files; empty = none
   bool skip_profile_gate{false};  ///< tests/simulator: do not read /etc/ados/profile.conf
-  int64_t critical_after_ns{
-      kNsPerSec};  ///< degraded this long → heartbeat CRITICAL (router default 2 s)
-  int64_t health_period_ns{kNsPerSec};    ///< snapshot period (1 Hz per DESIGN §4)
-  bool sd_notify{true};                   ///< send READY=1 / WATCHDOG=1 when NOTIFY_SOCKET is set
-  std::string state_file{"health.json"};  ///< snapshot file inside the data dir
+  /// Degraded or silent this long → heartbeat CRITICAL (router default 2 s); short enough that,
+  /// with the router's on-change heartbeat, the FC hears of a fault within 1 s.
+  int64_t critical_after_ns{500 * kNsPerMs};
+  int64_t camera_retry_ns{500 * kNsPerMs};  ///< pause between reopen attempts of a failed camera
+  int64_t health_period_ns{kNsPerSec};      ///< snapshot period (1 Hz per DESIGN §4)
+  bool sd_notify{true};                     ///< send READY=1 / WATCHDOG=1 when NOTIFY_SOCKET is set
+  std::string state_file{"health.json"};    ///< snapshot file inside the data dir
   std::string mirror_url;  ///< second link getting a copy of every frame sent to the FC ("" = none)
   std::filesystem::path
       health_socket;  ///< Unix socket streaming the snapshot as JSON lines ("" = off)
@@ -125,6 +127,7 @@ struct PipelineStats {
   uint64_t frames_dropped{0};    ///< frames replaced in the queue before the estimator took them
   uint64_t outputs{0};           ///< estimator outputs
   uint64_t published{0};         ///< outputs the encoder sent (not refused)
+  uint64_t refused_stale{0};     ///< outputs refused as too old (or future) to describe the present
   uint64_t imu_samples{0};       ///< IMU samples fed to the estimator
   uint64_t range_readings{0};    ///< range readings fed
   uint64_t estimator_swaps{0};   ///< live estimator replacements

@@ -87,7 +87,7 @@ class SimFcRig {
   /// The FC model, to inject faults (e.g. its rangefinder going silent).
   [[nodiscard]] mavlink::SimFc& fc() { return *fc_; }
   /// The FC's clock offset (fc = local + offset).
-  [[nodiscard]] int64_t clock_offset_ns() const { return offset_ns_; }
+  [[nodiscard]] int64_t clock_offset_ns() const { return fc_->clock_offset_ns(); }
   /// Stops the stepping thread and closes the link; idempotent.
   void stop();
 

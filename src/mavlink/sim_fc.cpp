@@ -28,7 +28,10 @@ T sat(double v) {
 }  // namespace
 
 SimFc::SimFc(const SimFcOptions& options, TruthFn truth, Sink sink)
-    : options_(options), truth_(std::move(truth)), sink_(std::move(sink)) {}
+    : options_(options),
+      clock_offset_ns_(options.clock_offset_ns),
+      truth_(std::move(truth)),
+      sink_(std::move(sink)) {}
 
 void SimFc::send(const Message& msg) {
   const auto bytes = encode(msg, FrameHeader{seq_++, options_.system_id, options_.component_id});

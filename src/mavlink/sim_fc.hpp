@@ -4,6 +4,7 @@
 // does not depend on vn_sim. It streams telemetry and IMU on its own clock (local + offset),
 // answers TIMESYNC and parameter requests, and records every message it receives.
 
+#include <atomic>
 #include <cstdint>
 #include <deque>
 #include <functional>
@@ -72,7 +73,11 @@ class SimFc {
   /// Bytes from the companion (any thread).
   void on_bytes(std::span<const uint8_t> bytes, int64_t now_ns);
   /// FC boot time [ns] at local time t_ns.
-  [[nodiscard]] int64_t fc_time_ns(int64_t t_ns) const { return t_ns + options_.clock_offset_ns; }
+  [[nodiscard]] int64_t fc_time_ns(int64_t t_ns) const { return t_ns + clock_offset_ns_.load(); }
+  /// Steps the FC's clock (a TIMESYNC clock-jump fault): FC time = local + offset_ns from now on.
+  void set_clock_offset_ns(int64_t offset_ns) { clock_offset_ns_ = offset_ns; }
+  /// The FC clock's offset to local monotonic time now.
+  [[nodiscard]] int64_t clock_offset_ns() const { return clock_offset_ns_.load(); }
   /// Turns the FC's rangefinder stream off and on again (a dead sensor, for fault tests).
   void set_distance_sensor(bool on) {
     std::lock_guard<std::mutex> lock(mutex_);
@@ -102,6 +107,7 @@ class SimFc {
   void handle(const Frame& f, const Message& msg, int64_t now_ns);
 
   SimFcOptions options_;
+  std::atomic<int64_t> clock_offset_ns_{0};
   TruthFn truth_;
   Sink sink_;
   mutable std::mutex mutex_;
