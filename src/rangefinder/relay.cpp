@@ -12,12 +12,19 @@ DistanceSensorRelay::~DistanceSensorRelay() {
   stop();
 }
 
+namespace {
+constexpr int64_t kFutureToleranceNs = 5 * kNsPerMs;  // clock mapping jitter
+}  // namespace
+
 bool DistanceSensorRelay::on_message(const mavlink::DistanceSensor& msg, int64_t arrival_ns) {
   if (msg.orientation != options_.orientation) return false;
   if (options_.sensor_id >= 0 && msg.id != options_.sensor_id) return false;
   int64_t t = arrival_ns;
   if (fc_clock_ != nullptr) {
-    if (auto mapped = fc_clock_->fc_us_to_local_ns(uint64_t{msg.time_boot_ms} * 1000)) t = *mapped;
+    // A reading cannot be taken after it arrived: a mapped time in the future means the FC clock
+    // jumped and TIMESYNC has not caught up. Kept, it would look fresh for as long as the jump.
+    auto mapped = fc_clock_->fc_us_to_local_ns(uint64_t{msg.time_boot_ms} * 1000);
+    if (mapped && *mapped <= arrival_ns + kFutureToleranceNs) t = *mapped;
   }
   RangeReading r;
   r.t_sample_ns = t;

@@ -129,6 +129,15 @@ nlohmann::json get_health(int port) {
   return nlohmann::json::parse(r->body, nullptr, false);
 }
 
+std::pair<std::string, std::string> fc_link_check(const nlohmann::json& h) {
+  if (!h.is_object() || !h["preArmReport"].is_object()) return {"", ""};
+  for (const auto& c : h["preArmReport"]["checks"]) {
+    if (c["id"] == "fc_link")
+      return {c["severity"].get<std::string>(), c["detail"].get<std::string>()};
+  }
+  return {"", ""};
+}
+
 TEST(FaultInjection, FcLinkLossAndReturn) {
   const Clock& clock = MonotonicClock::instance();
   std::string tmpl = (std::filesystem::temp_directory_path() / "vn_faults_XXXXXX").string();
@@ -178,11 +187,37 @@ TEST(FaultInjection, FcLinkLossAndReturn) {
       30s))
       << h.dump(2);
 
-  // Link down for 3 s.
+  EXPECT_EQ(h["fcLinkAlive"], true) << h.dump(2);
+  EXPECT_TRUE(h["fcHeartbeatAgeMs"].is_number());
+  EXPECT_EQ(fc_link_check(h).first, "ok");
+
+  // Link down for 3 s: the snapshot and the pre-arm report say so.
   const int64_t t_cut = clock.now_ns();
   proxy.cut = true;
-  std::this_thread::sleep_for(3s);
+  double t_detect = -1;
+  std::string detail;
+  wait_for(
+      [&] {
+        const auto j = get_health(port);
+        const auto [sev, d] = fc_link_check(j);
+        if (sev == "blocking" && j["fcLinkAlive"] == false &&
+            j["preArmReport"]["armable"] == false) {
+          t_detect = ns_to_s(clock.now_ns() - t_cut);
+          detail = d;
+          return true;
+        }
+        return false;
+      },
+      2500ms);
+  std::printf("[figure] FC link lost: pre-arm fc_link blocked after %.2f s (%s)\n", t_detect,
+              detail.c_str());
+  ASSERT_GE(t_detect, 0) << "nothing in the health report says the FC went quiet";
+  EXPECT_LT(t_detect, 1.5);
+  EXPECT_NE(detail.find("flight controller"), std::string::npos) << detail;
+  std::this_thread::sleep_until(std::chrono::steady_clock::now() +
+                                std::chrono::nanoseconds(t_cut + 3 * kNsPerSec - clock.now_ns()));
   h = get_health(port);
+  EXPECT_GT(h["fcHeartbeatAgeMs"].get<double>(), 2000.0) << h.dump(2);
   ASSERT_TRUE(h.is_object()) << "the API stopped answering during the link loss";
   EXPECT_EQ(h["mode"], "optical_flow");
   std::printf(
@@ -195,6 +230,14 @@ TEST(FaultInjection, FcLinkLossAndReturn) {
   // Link back: flow and ACTIVE heartbeats resume by themselves, and nothing stale is delivered.
   const int64_t t_back = clock.now_ns();
   proxy.cut = false;
+  ASSERT_TRUE(wait_for(
+      [&] {
+        h = get_health(port);
+        return h["fcLinkAlive"] == true && fc_link_check(h).first == "ok";
+      },
+      5s))
+      << h.dump(2);
+  std::printf("[figure] FC link back: fc_link ok after %.2f s\n", ns_to_s(clock.now_ns() - t_back));
   ASSERT_TRUE(wait_for([&] { return flows_since(t_back) >= 20 && active_since(t_back); }, 10s))
       << "flow/heartbeat did not resume after the link came back";
   std::printf("link back: %d OPTICAL_FLOW in the first %.2f s\n", flows_since(t_back),

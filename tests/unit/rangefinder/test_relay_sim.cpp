@@ -42,6 +42,16 @@ TEST(Relay, UnknownClockFallsBackToArrival) {
   EXPECT_EQ(relay.latest().reading->t_sample_ns, 10 * kNsPerSec - 5 * kNsPerMs);
 }
 
+TEST(Relay, AStampFromTheFutureIsTheMappingsFaultNotTheReadings) {
+  // The FC clock jumped +10 s and TIMESYNC has not caught up: mapped, the reading would be 10 s
+  // in the future and look fresh for 10 s. It is taken at its arrival instead.
+  FakeClock clock(50 * kNsPerSec);
+  hal::FixedFcClockMap fc(40 * kNsPerSec);
+  DistanceSensorRelay relay(&fc, clock);
+  ASSERT_TRUE(relay.on_message(downward(345, 20'000), 50 * kNsPerSec));
+  EXPECT_EQ(relay.latest().reading->t_sample_ns, 50 * kNsPerSec);
+}
+
 TEST(Relay, IgnoresOtherOrientationsAndEnforcesLimits) {
   FakeClock clock(kNsPerSec);
   DistanceSensorRelay relay(nullptr, clock);
