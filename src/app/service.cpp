@@ -610,6 +610,10 @@ void Service::Impl::estimator_loop() {
         if (swap) {
           std::lock_guard slock(state_mutex);
           ++stats.estimator_swaps;
+          // The old estimator's flow/VIO figures (scale source, quality) describe what no longer
+          // runs: unknown until the new one speaks, not a stale "rangefinder" after a flip.
+          last_flow_output.reset();
+          last_vio_output.reset();
         }
       }
     }

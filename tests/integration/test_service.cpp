@@ -281,10 +281,18 @@ TEST(ServiceOnSimulator, FlowToSimulatedFcOverUdpThenRangefinderDies) {
   std::printf(
       "rangefinder unplugged: API pre-arm blocked after %.2f s, heartbeat changed after %.2f s\n",
       api_s, hb_s);
-  // API: 0.25 s staleness + the 1 Hz snapshot. Heartbeat: flip + 1 s degraded → CRITICAL + the
-  // 1 Hz heartbeat phase (≤ ~2.3 s). Slack for loaded CI machines.
+  // API: the driver's 3 failed reads (built at request time). Heartbeat: flip, then STANDBY or
+  // 0.5 s degraded → CRITICAL, sent on change. Slack for loaded CI machines.
   EXPECT_LT(api_s, 2.5);
   EXPECT_LT(hb_s, 3.5);
+  // The API answers from live state, so pre-arm can block before the auto-flip's estimator has
+  // produced its first output: wait for that, then check what it says.
+  EXPECT_TRUE(wait_for(
+      [&] {
+        after = get_health(port);
+        return after["mode"] == "optical_flow_degraded" && !after["flowScaleSource"].is_null();
+      },
+      5s));
   EXPECT_EQ(after["mode"], "optical_flow_degraded");  // auto-flip, live
   EXPECT_NE(after["flowScaleSource"], "rangefinder");
 

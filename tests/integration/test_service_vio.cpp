@@ -323,6 +323,96 @@ TEST(ServiceVio, HungEngineIsRestartedAfterTwoSecondsOfSilenceAndNoStalePoseIsSe
   EXPECT_TRUE(has_vio_event(h, "silent")) << h["vio"].dump();
 }
 
+// Issue 12 §2, engine crash and hang through the service: from the engine's last pose, the
+// pre-arm report and the VIO heartbeat must say so within 1 s (slack for loaded machines), no
+// pose of the dead engine may follow, and the restarted engine brings the state back by itself
+// with the reset counter bumped.
+void engine_fault_reported_and_recovered(const std::string& mode) {
+  Rig r({.engine_mode = mode, .engine_n = 40});
+  ASSERT_TRUE(r.service->start());
+  // Converged first.
+  ASSERT_TRUE(wait_for(
+      [&] {
+        const auto h = r.service->health();
+        return h["vioState"] == "converged" && r.odometry().size() >= 20;
+      },
+      20s));
+  // Watch until the engine has died (no pose for 0.3 s), then time the reactions from its last
+  // pose on the wire.
+  int64_t t_last = -1;
+  ASSERT_TRUE(wait_for(
+      [&] {
+        const auto odo = r.odometry();
+        if (odo.empty()) return false;
+        t_last = odo.back().t_rx_ns;
+        return r.now() - t_last > 300 * kNsPerMs;
+      },
+      20s));
+  double t_prearm = -1, t_hb = -1;
+  std::string why;
+  wait_for(
+      [&] {
+        const int64_t now = r.now();
+        if (t_prearm < 0) {
+          // The sim gives VIO no sync measurement (pending), so armable is false throughout:
+          // the check that must name the dead engine is the estimator's own (or liveness).
+          const auto h = r.service->health();
+          for (const auto& c : h["preArmReport"]["checks"]) {
+            if (c["severity"] == "blocking" &&
+                (c["id"] == "estimator_converged" || c["id"] == "companion_active")) {
+              t_prearm = ns_to_s(now - t_last);
+              why = c["id"].get<std::string>() + ": " + c["detail"].get<std::string>();
+              break;
+            }
+          }
+        }
+        if (t_hb < 0) {
+          for (const auto& [t, st] : r.heartbeats(kVioComp)) {
+            if (t > t_last && st != mavlink::MAV_STATE_ACTIVE) {
+              t_hb = ns_to_s(t - t_last);
+              break;
+            }
+          }
+        }
+        return t_prearm >= 0 && t_hb >= 0;
+      },
+      10s);
+  std::printf(
+      "  [figure] engine %s: pre-arm blocked %.2f s after the last pose (%s), VIO "
+      "heartbeat left ACTIVE after %.2f s\n",
+      mode.c_str(), t_prearm, why.c_str(), t_hb);
+  ASSERT_GE(t_prearm, 0) << "pre-arm never blocked on a dead engine";
+  ASSERT_GE(t_hb, 0) << "the VIO heartbeat stayed ACTIVE with a dead engine";
+  EXPECT_LT(t_prearm, 1.5);
+  EXPECT_LT(t_hb, 1.5);
+  // Recovery: the supervisor restarts the engine; poses resume with reset_counter 1.
+  ASSERT_TRUE(wait_for(
+      [&] {
+        const auto h = r.service->health();
+        // (The restarted engine misbehaves again after its 40 frames: counters only grow.)
+        return h["vioState"] == "converged" && h["vioResetCounter"].is_number() &&
+               h["vioResetCounter"].get<int>() >= 1 && r.odometry().back().m.reset_counter >= 1;
+      },
+      20s))
+      << r.service->health().dump(2);
+  std::printf("  [figure] engine %s: converged again %.2f s after the last pose\n", mode.c_str(),
+              ns_to_s(r.now() - t_last));
+  for (const auto& o : r.odometry()) {
+    if (o.t_rx_ns > t_last) {
+      EXPECT_GE(o.m.reset_counter, 1) << "a pose of the dead engine followed";
+    }
+  }
+  check_ages(r.odometry());
+}
+
+TEST(ServiceVio, EngineCrashIsReportedWithinASecondAndRecovers) {
+  engine_fault_reported_and_recovered("crash");
+}
+
+TEST(ServiceVio, EngineHangIsReportedWithinASecondAndRecovers) {
+  engine_fault_reported_and_recovered("hang");
+}
+
 TEST(ServiceVio, GarbageFromTheEngineIsDroppedAndPosesKeepFlowing) {
   Rig r({.engine_mode = "garbage"});
   ASSERT_TRUE(r.service->start());
