@@ -181,7 +181,7 @@ TEST(FaultInjection, FcLinkLossAndReturn) {
   ASSERT_TRUE(wait_for(
       [&] {
         h = get_health(port);
-        return h.is_object() && h["estimatorState"] == "converged" &&
+        return h.is_object() && h["estimatorState"] == "converged" && h["fcLinkAlive"] == true &&
                flows_since(clock.now_ns() - kNsPerSec) > 5;
       },
       30s))
