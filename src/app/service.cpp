@@ -833,6 +833,7 @@ health::HealthSnapshot Service::Impl::build_snapshot(int64_t now) const {
   in.last_frame_ns = last_frame_ns;
   in.camera_problem = camera_problem;
   if (const int64_t t = last_imu_rx_ns.load(); t >= 0) in.last_imu_ns = t;
+  in.fc_link_observable = config->firmware != Firmware::kInav;
   if (router) {
     const auto rs = router->stats();
     if (rs.last_fc_heartbeat_ns >= 0) {
@@ -884,7 +885,9 @@ health::HealthSnapshot Service::Impl::build_snapshot(int64_t now) const {
   po.flow_quality_min = config->flow_quality_min;
   s.pre_arm_report = health::evaluate_prearm(in, po);
   // Judged by the same rule in every mode (off has no checks to carry it).
-  s.fc_link_alive = health::check_fc_link(in, po).severity == health::CheckSeverity::kOk;
+  if (in.fc_link_observable) {
+    s.fc_link_alive = health::check_fc_link(in, po).severity == health::CheckSeverity::kOk;
+  }
   return s;
 }
 

@@ -129,7 +129,13 @@ PreArmCheck feature_count(const PreArmInputs& in, const PreArmOptions& o) {
 }
 
 PreArmCheck imu(const PreArmInputs& in, const PreArmOptions& o) {
-  if (!in.last_imu_ns) return {"imu", CheckSeverity::kBlocking, "no IMU sample yet"};
+  if (!in.last_imu_ns) {
+    // Flow needs no IMU of ours (the autopilot compensates rotation with its own gyro); VIO does.
+    const auto m = parse_mode(in.mode);
+    if (m && !is_vio_mode(*m))
+      return {"imu", CheckSeverity::kOk, "no IMU here: the autopilot's gyro compensates the flow"};
+    return {"imu", CheckSeverity::kBlocking, "no IMU sample yet"};
+  }
   if (in.now_ns - *in.last_imu_ns > o.imu_stale_ns) {
     return {"imu", CheckSeverity::kBlocking,
             fmt::format("no IMU sample for {:.2f} s", age_s(in.now_ns, *in.last_imu_ns))};
@@ -138,6 +144,9 @@ PreArmCheck imu(const PreArmInputs& in, const PreArmOptions& o) {
 }
 
 PreArmCheck fc_link(const PreArmInputs& in, const PreArmOptions& o) {
+  if (!in.fc_link_observable) {
+    return {"fc_link", CheckSeverity::kOk, "not judged: the MSP link to iNav carries no heartbeat"};
+  }
   if (!in.last_fc_heartbeat_ns)
     return {"fc_link", CheckSeverity::kBlocking, "no heartbeat from the flight controller yet"};
   if (in.now_ns - *in.last_fc_heartbeat_ns > o.fc_heartbeat_stale_ns) {

@@ -69,6 +69,7 @@ struct PreArmInputs {
   std::optional<int64_t> last_fc_heartbeat_ns;  ///< arrival of the FC autopilot's last HEARTBEAT
   std::optional<int64_t> last_fc_frame_ns;      ///< arrival of the FC's last frame of any kind
   std::optional<int64_t> fc_frame_gap_ns;       ///< typical gap between the FC's frames
+  bool fc_link_observable{true};  ///< false: the link carries no heartbeat (iNav's MSP)
 };
 
 /// The fc_link check alone (the snapshot's fcLinkAlive, whatever the mode).

@@ -154,7 +154,8 @@ const Breakage kBreakages[] = {
      [](PreArmInputs& i) { i.last_range_ns = i.now_ns - kSec; }},
     {"hybrid_of_plus_vio", "feature_count", CheckSeverity::kBlocking,
      [](PreArmInputs& i) { i.feature_count = 3; }},
-    {"optical_flow", "imu", CheckSeverity::kBlocking,
+    {"vio", "imu", CheckSeverity::kBlocking, [](PreArmInputs& i) { i.last_imu_ns.reset(); }},
+    {"hybrid_of_plus_vio", "imu", CheckSeverity::kBlocking,
      [](PreArmInputs& i) { i.last_imu_ns.reset(); }},
     // IMU silent for just over 0.25 s (a dropout) blocks; so in VIO modes.
     {"optical_flow", "imu", CheckSeverity::kBlocking,
@@ -238,6 +239,25 @@ TEST(PreArm, DetailsNameTheFailedPart) {
   in.last_fc_frame_ns = in.now_ns - 700'000'000;
   EXPECT_EQ(find(evaluate_prearm(in), "fc_link")->detail,
             "nothing from the flight controller for 0.70 s");
+}
+
+TEST(PreArm, FlowWithoutAnyImuIsArmableButAnImuThatStoppedBlocks) {
+  auto in = all_good("optical_flow");
+  in.last_imu_ns.reset();  // ArduPilot/iNav without an IMU stream: they use their own gyro
+  EXPECT_TRUE(evaluate_prearm(in).armable);
+  in.last_imu_ns = in.now_ns - 300'000'000;
+  EXPECT_FALSE(evaluate_prearm(in).armable);
+}
+
+TEST(PreArm, AnMspLinkHasNoHeartbeatToJudge) {
+  auto in = all_good("optical_flow");
+  in.last_fc_heartbeat_ns.reset();
+  in.last_fc_frame_ns.reset();
+  in.fc_link_observable = false;
+  const auto* c = find(evaluate_prearm(in), "fc_link");
+  ASSERT_NE(c, nullptr);
+  EXPECT_EQ(c->severity, CheckSeverity::kOk);
+  EXPECT_NE(c->detail.find("iNav"), std::string::npos);
 }
 
 TEST(PreArm, AHeartbeatOnlyLinkIsJudgedByItsHeartbeat) {
