@@ -254,7 +254,8 @@ TEST(PreArm, AnMspLinkHasNoHeartbeatToJudge) {
   in.last_fc_heartbeat_ns.reset();
   in.last_fc_frame_ns.reset();
   in.fc_link_observable = false;
-  const auto* c = find(evaluate_prearm(in), "fc_link");
+  const auto report = evaluate_prearm(in);
+  const auto* c = find(report, "fc_link");
   ASSERT_NE(c, nullptr);
   EXPECT_EQ(c->severity, CheckSeverity::kOk);
   EXPECT_NE(c->detail.find("iNav"), std::string::npos);
