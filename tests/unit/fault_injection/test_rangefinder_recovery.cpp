@@ -155,12 +155,14 @@ TEST(FaultInjection, CompanionRangefinderDiesAndComesBack) {
   const bool recovered = wait_for(healthy, 15s);
   EXPECT_TRUE(recovered) << "no recovery after the rangefinder came back: " << h.dump(2);
   if (recovered) std::printf("recovered after %.2f s\n", ns_to_s(clock.now_ns() - t_back));
+  // ACTIVE also needs the flow quality over its gate for 0.5 s, which the simulated texture (and
+  // a sanitizer build's dropped frames) can hold off for seconds: a generous hang guard.
   EXPECT_TRUE(wait_for(
       [&] {
         const auto hbs = flow_heartbeats_since((*rig)->fc(), clock.now_ns() - 1100 * kNsPerMs);
         return !hbs.empty() && hbs.back() == mavlink::MAV_STATE_ACTIVE;
       },
-      5s))
+      30s))
       << "heartbeat not ACTIVE again";
   EXPECT_TRUE(wait_for(
       [&] {
