@@ -128,7 +128,7 @@ std::optional<Vec2> project_point(const Clone& clone, const Iso3& T_body_cam, co
 
 std::optional<Vec3> triangulate(const std::vector<Iso3>& T_world_cam, const std::vector<Vec2>& xy,
                                 double min_depth_m, double max_depth_m, double max_rms_norm,
-                                double min_ray_angle_rad) {
+                                double min_ray_angle_rad, const std::optional<PlanePrior>& plane) {
   const size_t n = T_world_cam.size();
   if (n < 2 || xy.size() != n) return std::nullopt;
   const Iso3 T_anchor_world = T_world_cam[0].inverse();
@@ -147,10 +147,21 @@ std::optional<Vec3> triangulate(const std::vector<Iso3>& T_world_cam, const std:
     rhs += proj * T_anchor_cam.translation();
     max_angle = std::max(max_angle, std::acos(std::clamp(b.dot(b0), -1.0, 1.0)));
   }
-  if (max_angle < min_ray_angle_rad) return std::nullopt;
-  const Eigen::SelfAdjointEigenSolver<Mat3> eig(A);
-  if (eig.eigenvalues()(0) < 1e-9 * eig.eigenvalues()(2)) return std::nullopt;
-  const Vec3 p0 = A.ldlt().solve(rhs);
+  // Plane row in the anchor frame: z_world = r3·p_anchor + c_z.
+  const Eigen::RowVector3d r3 = T_world_cam[0].linear().row(2);
+  const double c_z = T_world_cam[0].translation().z();
+  Vec3 p0;
+  if (plane) {
+    // The anchor ray meets the floor: the depth comes from the plane, parallax or not.
+    const double down = r3.dot(b0);
+    if (down > -0.05) return std::nullopt;  // ray does not hit the floor in front
+    p0 = b0 * ((plane->z_world_m - c_z) / down);
+  } else {
+    if (max_angle < min_ray_angle_rad) return std::nullopt;
+    const Eigen::SelfAdjointEigenSolver<Mat3> eig(A);
+    if (eig.eigenvalues()(0) < 1e-9 * eig.eigenvalues()(2)) return std::nullopt;
+    p0 = A.ldlt().solve(rhs);
+  }
   if (!p0.allFinite() || p0.z() < min_depth_m) return std::nullopt;
 
   // Gauss-Newton (damped) on anchored inverse depth (α, β, ρ) = (x/z, y/z, 1/z).
@@ -163,6 +174,11 @@ std::optional<Vec3> triangulate(const std::vector<Iso3>& T_world_cam, const std:
                      s.z() * T_cam_anchor[j].translation();
       if (h.z() <= 1e-9) return false;
       total += (xy[j] - h.head<2>() / h.z()).squaredNorm();
+    }
+    if (plane) {
+      const double e =
+          plane->weight * (plane->z_world_m - c_z - r3.dot(Vec3(s.x(), s.y(), 1.0)) / s.z());
+      total += e * e;
     }
     return true;
   };
@@ -187,6 +203,17 @@ std::optional<Vec3> triangulate(const std::vector<Iso3>& T_world_cam, const std:
       JtJ += J.transpose() * J;
       Jte += J.transpose() * e;
     }
+    if (plane) {
+      const double rho = x.z();
+      const Vec3 p_a(x.x() / rho, x.y() / rho, 1.0 / rho);
+      Mat3 dp;
+      dp << 1.0 / rho, 0.0, -x.x() / (rho * rho), 0.0, 1.0 / rho, -x.y() / (rho * rho), 0.0, 0.0,
+          -1.0 / (rho * rho);
+      const Eigen::RowVector3d J = plane->weight * r3 * dp;
+      const double e = plane->weight * (plane->z_world_m - c_z - r3.dot(p_a));
+      JtJ += J.transpose() * J;
+      Jte += J.transpose() * e;
+    }
     const Vec3 step = (JtJ + lambda * Mat3(JtJ.diagonal().asDiagonal())).ldlt().solve(Jte);
     if (!step.allFinite()) return std::nullopt;
     double next = 0.0;
@@ -205,7 +232,9 @@ std::optional<Vec3> triangulate(const std::vector<Iso3>& T_world_cam, const std:
   if (x.z() <= 0.0) return std::nullopt;
   const double depth = 1.0 / x.z();
   if (depth < min_depth_m || depth > max_depth_m) return std::nullopt;
-  if (std::sqrt(current / static_cast<double>(n)) > max_rms_norm) return std::nullopt;
+  if (std::sqrt(current / static_cast<double>(plane ? n + 1 : n)) > max_rms_norm) {
+    return std::nullopt;
+  }
   const Vec3 p_anchor(x.x() * depth, x.y() * depth, depth);
   for (size_t j = 0; j < n; ++j) {
     if ((T_cam_anchor[j] * p_anchor).z() < min_depth_m) return std::nullopt;
@@ -347,7 +376,8 @@ void MsckfFilter::marginalize_oldest() {
   }
 }
 
-bool MsckfFilter::feature_jacobian(const Track& track, MatX& H_out, VecX& r_out) const {
+bool MsckfFilter::feature_jacobian(const Track& track, bool use_plane, MatX& H_out,
+                                   VecX& r_out) const {
   std::vector<Iso3> poses;
   std::vector<Vec2> xy;
   std::vector<int> idx;
@@ -360,14 +390,27 @@ bool MsckfFilter::feature_jacobian(const Track& track, MatX& H_out, VecX& r_out)
   }
   const auto m = static_cast<int>(idx.size());
   if (m < std::max(2, options_.min_track_length)) return false;
-  const double max_rms = options_.max_triangulation_rms_px / options_.focal_px;
+  // The floor fixes the depth, so a scale error shows as misfit: leave that to the gate.
+  const double max_rms =
+      options_.max_triangulation_rms_px / options_.focal_px * (use_plane ? 4.0 : 1.0);
+  const double sigma_norm = options_.pixel_noise_px / options_.focal_px;
+  std::optional<PlanePrior> plane;
+  if (use_plane && floor_z_m_) {
+    plane = PlanePrior{*floor_z_m_, sigma_norm / options_.ground_plane_sigma_m};
+  }
   const auto p_f = triangulate(poses, xy, options_.min_depth_m, options_.max_depth_m, max_rms,
-                               options_.min_ray_angle_rad);
+                               options_.min_ray_angle_rad, plane);
   if (!p_f) return false;
   const auto n = P_.rows();
-  MatX H_x = MatX::Zero(2 * m, n);
-  Eigen::MatrixXd H_f(2 * m, 3);
-  VecX r(2 * m);
+  const int extra = plane ? 1 : 0;
+  MatX H_x = MatX::Zero(2 * m + extra, n);
+  Eigen::MatrixXd H_f = Eigen::MatrixXd::Zero(2 * m + extra, 3);
+  VecX r(2 * m + extra);
+  if (plane) {
+    // The floor as a whitened measurement of the point's height (no state Jacobian).
+    H_f(2 * m, 2) = plane->weight;
+    r(2 * m) = plane->weight * (plane->z_world_m - p_f->z());
+  }
   for (int j = 0; j < m; ++j) {
     Eigen::Matrix<double, 2, 6> Hc;
     Eigen::Matrix<double, 2, 3> Hf;
@@ -380,7 +423,7 @@ bool MsckfFilter::feature_jacobian(const Track& track, MatX& H_out, VecX& r_out)
   }
   // Project onto the left nullspace of H_f so the point's error drops out.
   const Eigen::HouseholderQR<Eigen::MatrixXd> qr(H_f);
-  const auto rows = 2 * m - 3;
+  const auto rows = 2 * m + extra - 3;
   H_x.applyOnTheLeft(qr.householderQ().adjoint());  // the sequence, never the full Q
   r.applyOnTheLeft(qr.householderQ().adjoint());
   H_out = H_x.bottomRows(rows);
@@ -388,9 +431,16 @@ bool MsckfFilter::feature_jacobian(const Track& track, MatX& H_out, VecX& r_out)
   return true;
 }
 
+bool MsckfFilter::plane_usable() const {
+  if (!options_.ground_plane || !floor_z_m_) return false;
+  const Vec3 axis_world = state_.R_world_body * T_body_cam_.linear().col(2);
+  return -axis_world.z() > options_.ground_plane_min_down;
+}
+
 void MsckfFilter::update_with_tracks(std::vector<Track>& tracks) {
   stats_.features_used = 0;
   stats_.features_rejected = 0;
+  stats_.plane_features = 0;
   if (tracks.empty()) return;
   // The longest tracks carry the most information; bound the count for real time.
   std::sort(tracks.begin(), tracks.end(),
@@ -408,7 +458,10 @@ void MsckfFilter::update_with_tracks(std::vector<Track>& tracks) {
   for (const Track& t : tracks) {
     MatX H;
     VecX r;
-    if (!feature_jacobian(t, H, r)) {
+    // Over a known floor only floor-consistent tracks are used: a free triangulation would take
+    // its depth from the filter's own (possibly wrong) scale and confirm it.
+    const bool on_plane = plane_usable();
+    if (!feature_jacobian(t, on_plane, H, r)) {
       ++stats_.features_rejected;
       continue;
     }
@@ -421,6 +474,7 @@ void MsckfFilter::update_with_tracks(std::vector<Track>& tracks) {
       ++stats_.features_rejected;
       continue;
     }
+    if (on_plane) ++stats_.plane_features;
     total_rows += H.rows();
     Hs.push_back(std::move(H));
     rs.push_back(std::move(r));
@@ -532,11 +586,14 @@ bool MsckfFilter::range_update(const RangeReading& reading) {
   const double predicted = h / cos_tilt;
   const auto n = P_.rows();
   MatX H = MatX::Zero(1, n);
-  H(0, kPos + 2) = 1.0 / cos_tilt;
+  double* row = H.data();  // 1×n: column j is row[j]
+  if (row == nullptr) return false;
+  row[kPos + 2] = 1.0 / cos_tilt;
   // cos_tilt = e3ᵀ·exp(δθ)·R̂·e3 → ∂/∂δθ = −e3ᵀ[R̂e3]×; predicted = h / cos_tilt.
-  const Vec3 z_body_world = R.col(2);
-  const Eigen::RowVector3d dcos = -Vec3::UnitZ().transpose() * skew(z_body_world);
-  H.block<1, 3>(0, kTheta) = -(h / (cos_tilt * cos_tilt)) * dcos;
+  // With a = R̂e3 (body z in world), −e3ᵀ[a]× = (a_y, −a_x, 0).
+  const double k = -h / (cos_tilt * cos_tilt);
+  row[kTheta] = k * R(1, 2);
+  row[kTheta + 1] = -k * R(0, 2);
   VecX r(1);
   r(0) = reading.range_m - predicted;
   const double var = options_.range_sigma_m * options_.range_sigma_m;

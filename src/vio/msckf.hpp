@@ -30,6 +30,9 @@ struct MsckfOptions {
   double max_triangulation_rms_px{5.0};  ///< tracks whose triangulation fits worse are dropped
   double min_ray_angle_rad{0.01};        ///< tracks with less parallax are not triangulated
   double chi2_multiplier{1.0};           ///< scales the 95% chi-square gate (>1 looser)
+  bool ground_plane{true};               ///< with a range floor, downward tracks lie on it
+  double ground_plane_sigma_m{0.05};     ///< how flat the floor is assumed to be [m]
+  double ground_plane_min_down{0.7};     ///< camera axis·(−world z) needed to use the floor
   double min_depth_m{0.1};               ///< triangulated points nearer than this are rejected
   double max_depth_m{60.0};              ///< farther than this are rejected (no parallax)
   double init_still_accel_std_m_s2{0.15};      ///< accel std below this over the window = still
@@ -116,12 +119,20 @@ std::optional<Vec2> project_point(const Clone& clone, const Iso3& T_body_cam, co
                                   Eigen::Matrix<double, 2, 6>* H_clone,
                                   Eigen::Matrix<double, 2, 3>* H_point);
 
+/// A flat floor the point is known to lie on (downward camera + rangefinder).
+struct PlanePrior {
+  double z_world_m{0.0};  ///< floor height in world
+  double weight{1.0};     ///< normalized-pixel sigma / plane sigma (whitens the plane residual)
+};
+
 /// Triangulated world point of a track seen from `poses` (T_world_cam) at normalized `xy`:
-/// linear initial guess, then Gauss-Newton on anchored inverse depth; nullopt when the
-/// geometry is degenerate, the depth is out of range, or the fit is poor.
+/// linear initial guess (or the anchor ray on the plane), then Gauss-Newton on anchored inverse
+/// depth; nullopt when the geometry is degenerate (no parallax and no plane), the depth is out
+/// of range, or the fit is poor.
 std::optional<Vec3> triangulate(const std::vector<Iso3>& T_world_cam, const std::vector<Vec2>& xy,
                                 double min_depth_m, double max_depth_m, double max_rms_norm,
-                                double min_ray_angle_rad);
+                                double min_ray_angle_rad,
+                                const std::optional<PlanePrior>& plane = std::nullopt);
 
 /// 95 % quantile of the chi-square distribution with `dof` degrees of freedom.
 double chi2_95(int dof);
@@ -134,6 +145,7 @@ struct FilterStats {
   int features_rejected_total{0};  ///< features failing triangulation or the gate since init
   int zupt_updates{0};             ///< zero-velocity updates since init
   int range_updates{0};            ///< rangefinder updates since init
+  int plane_features{0};           ///< features of the last update constrained to the floor
   int range_rejected{0};           ///< rangefinder readings failing the gate since init
   double last_chi2_ratio{0.0};     ///< mean chi2/dof of the last feature update
 };
@@ -190,8 +202,10 @@ class MsckfFilter {
   int clone_index(uint64_t frame_id) const;
   void marginalize_oldest();
   /// Builds the nullspace-projected residual/Jacobian of one track; false if unusable.
-  bool feature_jacobian(const Track& track, MatX& H_out, VecX& r_out) const;
+  bool feature_jacobian(const Track& track, bool use_plane, MatX& H_out, VecX& r_out) const;
   void update_with_tracks(std::vector<Track>& tracks);
+  /// Floor known and the camera looking down at it.
+  [[nodiscard]] bool plane_usable() const;
 
   MsckfOptions options_;
   Iso3 T_body_cam_;

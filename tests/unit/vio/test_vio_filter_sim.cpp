@@ -1,0 +1,155 @@
+// VioEngine end to end on the simulator: rendered images through the real KLT front end, noisy
+// biased IMU, rangefinder, downward camera over the textured ground.
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+
+#include "sim/calibration.hpp"
+#include "sim/simulator.hpp"
+#include "vio/engine.hpp"
+
+namespace vn::vio {
+namespace {
+
+struct RunResult {
+  double ate_rmse_m{0.0};     // after yaw + translation alignment (the unobservable gauge)
+  double final_error_m{0.0};  // aligned, at the last frame
+  double path_length_m{0.0};  // truth
+  double converged_fraction{0.0};
+  double processing_s{0.0};  // engine only (front end + filter), debug build
+  double sequence_s{0.0};
+  int estimates{0};
+  int resets{0};
+};
+
+// 4-DoF alignment (yaw about z + translation) of est onto truth, then RMS of the residuals.
+void align_and_score(const std::vector<Vec3>& est, const std::vector<Vec3>& truth, RunResult& out) {
+  const auto n = static_cast<double>(est.size());
+  Vec3 me = Vec3::Zero();
+  Vec3 mt = Vec3::Zero();
+  for (size_t i = 0; i < est.size(); ++i) {
+    me += est[i];
+    mt += truth[i];
+  }
+  me /= n;
+  mt /= n;
+  double s_cos = 0.0;
+  double s_sin = 0.0;
+  for (size_t i = 0; i < est.size(); ++i) {
+    const Vec3 a = est[i] - me;
+    const Vec3 b = truth[i] - mt;
+    s_cos += a.x() * b.x() + a.y() * b.y();
+    s_sin += a.x() * b.y() - a.y() * b.x();
+  }
+  const Mat3 R = exp_so3(Vec3(0, 0, std::atan2(s_sin, s_cos)));
+  double sum = 0.0;
+  for (size_t i = 0; i < est.size(); ++i) {
+    const Vec3 e = R * (est[i] - me) + mt - truth[i];
+    sum += e.squaredNorm();
+    if (i + 1 == est.size()) out.final_error_m = e.norm();
+  }
+  out.ate_rmse_m = std::sqrt(sum / n);
+}
+
+RunResult run(const sim::SimOptions& sim_options, const VioOptions& vio_options, bool use_range) {
+  auto simulator = sim::Simulator::create(sim_options);
+  EXPECT_TRUE(simulator.has_value()) << simulator.error().describe();
+  auto engine = VioEngine::create(vio_options, sim::calibration_of(sim_options));
+  EXPECT_TRUE(engine.has_value());
+  RunResult out;
+  std::vector<Vec3> est;
+  std::vector<Vec3> truth;
+  int converged = 0;
+  std::optional<Vec3> last_truth;
+  while (auto frame = simulator->next_frame()) {
+    const int64_t t_imu = frame->truth.t_ns;
+    const auto t0 = std::chrono::steady_clock::now();
+    for (const ImuSample& s : simulator->imu_until(t_imu)) engine->add_imu(s);
+    if (use_range) {
+      for (const RangeReading& r : simulator->range_until(t_imu)) engine->add_range(r);
+    }
+    const auto e = engine->add_frame(frame->frame);
+    out.processing_s +=
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    const Vec3 p_true = frame->truth.T_world_body.translation();
+    if (last_truth) out.path_length_m += (p_true - *last_truth).norm();
+    last_truth = p_true;
+    if (!e) continue;
+    if (std::getenv("VN_VIO_DEBUG") != nullptr) {
+      const FilterStats& st = engine->filter().stats();
+      std::printf(
+          "t %.2f st %d p %.3f %.3f %.3f tp %.3f %.3f %.3f v %.2f %.2f %.2f tv %.2f %.2f %.2f "
+          "f %d used %d plane %d rej %d chi2 %.2f zupt %d rng %d/%d bg %.4f %.4f %.4f ba %.3f %.3f "
+          "%.3f\n",
+          static_cast<double>(e->t_ns - simulator->start_ns()) * 1e-9, static_cast<int>(e->state),
+          e->T_world_body.translation().x(), e->T_world_body.translation().y(),
+          e->T_world_body.translation().z(), p_true.x(), p_true.y(), p_true.z(), e->v_world_m_s.x(),
+          e->v_world_m_s.y(), e->v_world_m_s.z(), frame->truth.v_world_m_s.x(),
+          frame->truth.v_world_m_s.y(), frame->truth.v_world_m_s.z(), e->feature_count,
+          st.features_used, st.plane_features, st.features_rejected, st.last_chi2_ratio,
+          st.zupt_updates, st.range_updates, st.range_rejected, e->gyro_bias_rad_s.x(),
+          e->gyro_bias_rad_s.y(), e->gyro_bias_rad_s.z(), e->accel_bias_m_s2.x(),
+          e->accel_bias_m_s2.y(), e->accel_bias_m_s2.z());
+    }
+    ++out.estimates;
+    if (e->state == EstimatorState::kConverged) ++converged;
+    if (e->state == EstimatorState::kFailed) continue;
+    est.push_back(e->T_world_body.translation());
+    truth.push_back(p_true);
+  }
+  out.resets = engine->reset_counter();
+  out.sequence_s = static_cast<double>(simulator->end_ns() - simulator->start_ns()) * 1e-9;
+  out.converged_fraction = out.estimates > 0 ? static_cast<double>(converged) / out.estimates : 0;
+  if (est.size() > 10) align_and_score(est, truth, out);
+  return out;
+}
+
+void print(const char* name, const RunResult& r) {
+  std::printf(
+      "[vio sim] %s: ATE RMSE %.3f m (%.2f %% of %.1f m path), final error %.3f m, converged "
+      "%.0f %% of %d estimates, resets %d, processing %.1f s for %.1f s (debug build)\n",
+      name, r.ate_rmse_m, 100.0 * r.ate_rmse_m / std::max(r.path_length_m, 1e-9), r.path_length_m,
+      r.final_error_m, 100.0 * r.converged_fraction, r.estimates, r.resets, r.processing_s,
+      r.sequence_s);
+}
+
+sim::SimOptions base_options() {
+  sim::SimOptions o;
+  o.seed = 11;
+  o.height_m = 1.5;
+  o.camera_fps = 20.0;
+  o.imu_rate_hz = 200.0;
+  o.timeshift_cam_imu_s = 0.003;
+  return o;
+}
+
+TEST(VioSim, Figure8DownwardCameraWithRangefinderTracksThePath) {
+  sim::SimOptions o = base_options();
+  o.trajectory = "figure8";
+  o.duration_s = 15.0;
+  o.speed_m_s = 1.0;
+  const RunResult r = run(o, VioOptions{}, true);
+  print("figure8 1.5 m, downward + range", r);
+  EXPECT_EQ(r.resets, 0);
+  EXPECT_GT(r.estimates, 250);
+  EXPECT_GT(r.path_length_m, 8.0);
+  EXPECT_LT(r.ate_rmse_m, 0.05);
+  EXPECT_GT(r.converged_fraction, 0.7);
+}
+
+TEST(VioSim, HoverWithRangefinderStaysPut) {
+  sim::SimOptions o = base_options();
+  o.trajectory = "hover";
+  o.duration_s = 20.0;
+  const RunResult r = run(o, VioOptions{}, true);
+  print("hover 1.5 m, downward + range", r);
+  EXPECT_EQ(r.resets, 0);
+  EXPECT_LT(r.final_error_m, 0.10);
+  EXPECT_LT(r.ate_rmse_m, 0.10);
+}
+
+}  // namespace
+}  // namespace vn::vio
