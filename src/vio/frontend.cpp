@@ -417,7 +417,8 @@ void FeatureTracker::detect(const cv::Mat& image, TrackedFrame& out) {
     const int cy = std::clamp(
         static_cast<int>(p.y * static_cast<float>(rows) / static_cast<float>(image.rows)), 0,
         rows - 1);
-    return static_cast<std::size_t>(cy * cols + cx);
+    return static_cast<std::size_t>(cy) * static_cast<std::size_t>(cols) +
+           static_cast<std::size_t>(cx);
   };
   for (const auto& t : tracks_) {
     cv::circle(mask, cv::Point(cvRound(t.px.x), cvRound(t.px.y)), options_.min_distance_px,
