@@ -93,8 +93,10 @@ TEST(ServiceFaults, DiskFullWhenSavingCalibrationKeepsTheSavedOne) {
   ASSERT_TRUE(wait_for([&] { return get_health(rig.port).is_object(); }, 10s));
   httplib::Client c("127.0.0.1", rig.port);
   const httplib::Headers auth{{"Authorization", "Bearer test-token"}};
-  const std::string first = camchain_text(*rig.world, 0.004);
-  const std::string second = camchain_text(*rig.world, 0.008);
+  // Offsets at or below the world's true one (0): a claimed positive offset the camera does not
+  // have stamps outputs in the future, which the encoder rightly refuses (future_sample).
+  const std::string first = camchain_text(*rig.world, -0.002);
+  const std::string second = camchain_text(*rig.world, -0.004);
   ASSERT_FALSE(first.empty());
   auto r = c.Put("/api/v1/calibration/camchain", auth, first, "application/yaml");
   ASSERT_TRUE(r);
@@ -123,7 +125,7 @@ TEST(ServiceFaults, DiskFullWhenSavingCalibrationKeepsTheSavedOne) {
   auto kept = read_file(rig.service->camchain_path());
   ASSERT_TRUE(kept);
   EXPECT_EQ(*kept, first);
-  EXPECT_NEAR(rig.service->calibration().timeshift_cam_imu_s, 0.004, 1e-9);
+  EXPECT_NEAR(rig.service->calibration().timeshift_cam_imu_s, -0.002, 1e-9);
   for (const auto& e : std::filesystem::directory_iterator(rig.dir)) {
     EXPECT_EQ(e.path().filename().string().find(".camchain.yaml.tmp"), std::string::npos)
         << "temp file left: " << e.path();
@@ -132,7 +134,7 @@ TEST(ServiceFaults, DiskFullWhenSavingCalibrationKeepsTheSavedOne) {
   auto again = c.Put("/api/v1/calibration/camchain", auth, second, "application/yaml");
   ASSERT_TRUE(again);
   EXPECT_EQ(again->status, 200) << again->body;
-  EXPECT_NEAR(rig.service->calibration().timeshift_cam_imu_s, 0.008, 1e-9);
+  EXPECT_NEAR(rig.service->calibration().timeshift_cam_imu_s, -0.004, 1e-9);
   const int64_t t = rig.clock.now_ns();
   EXPECT_TRUE(wait_for([&] { return rig.flows_since(t) > 5; }, 15s));
 }
