@@ -12,5 +12,6 @@ vn_module(app
     fc_truth.cpp
     estimator_registry.cpp
     sim_service.cpp
+    calib_session.cpp
   DEPS vn_core vn_shim vn_capture vn_capture_sim vn_estimators vn_sim vn_health vn_httplib
-       vn_mavlink vn_imu vn_rangefinder vn_scale vn_autodetect vn_calibration PkgConfig::SYSTEMD nlohmann_json::nlohmann_json Threads::Threads)
+       vn_mavlink vn_imu vn_rangefinder vn_scale vn_autodetect vn_calibration vn_calibration_testing opencv_imgcodecs opencv_imgproc PkgConfig::SYSTEMD nlohmann_json::nlohmann_json Threads::Threads)

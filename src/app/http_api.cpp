@@ -4,6 +4,7 @@
 #include <sys/stat.h>
 
 #include <algorithm>
+#include <charconv>
 #include <chrono>
 #include <thread>
 
@@ -56,7 +57,33 @@ bool token_equal(const std::string& a, const std::string& b) {
   return diff == 0;
 }
 
+Status no_sessions() {
+  return fail(ErrorCode::kNotFound, "calibration sessions are not available on this service");
+}
+
 }  // namespace
+
+Result<LiveFrame> ApiBackend::live_frame(std::optional<int64_t> /*t_ns*/) {
+  return fail(ErrorCode::kNotFound, "this service has no live camera view");
+}
+Result<nlohmann::json> ApiBackend::calibration_session_start(const std::string& /*body*/) {
+  return tl::unexpected(no_sessions().error());
+}
+Result<nlohmann::json> ApiBackend::calibration_session_capture() {
+  return tl::unexpected(no_sessions().error());
+}
+Result<nlohmann::json> ApiBackend::calibration_session_state() {
+  return tl::unexpected(no_sessions().error());
+}
+Result<nlohmann::json> ApiBackend::calibration_session_solve() {
+  return tl::unexpected(no_sessions().error());
+}
+Result<nlohmann::json> ApiBackend::calibration_session_apply() {
+  return tl::unexpected(no_sessions().error());
+}
+Status ApiBackend::calibration_session_cancel() {
+  return no_sessions();
+}
 
 HttpApi::HttpApi(HttpApiOptions options, ApiBackend& backend, EventBus& bus)
     : options_(std::move(options)),
@@ -146,6 +173,93 @@ void HttpApi::install_routes() {
     res.status = 202;
     res.set_content(dump_lenient(*job), "application/json");
   });
+
+  // Live view: GETs need no token (like health); ?t_ns= picks one of the last frames kept so
+  // the page can draw the image its /features answer belongs to.
+  const auto t_ns_param = [](const httplib::Request& req,
+                             httplib::Response& res) -> std::optional<std::optional<int64_t>> {
+    if (!req.has_param("t_ns")) return std::optional<int64_t>();
+    const auto v = req.get_param_value("t_ns");
+    int64_t t = 0;
+    const auto* end = v.data() + v.size();
+    const auto r = std::from_chars(v.data(), end, t);
+    if (v.empty() || r.ec != std::errc() || r.ptr != end) {
+      json_error(res, 400, "t_ns must be an integer (ns)");
+      return std::nullopt;
+    }
+    return std::optional<int64_t>(t);
+  };
+  s.Get("/api/v1/frame", [=, this](const httplib::Request& req, httplib::Response& res) {
+    const auto t = t_ns_param(req, res);
+    if (!t) return;
+    auto f = backend_.live_frame(*t);
+    if (!f) {
+      json_error(res, status_for(f.error()), f.error().message);
+      return;
+    }
+    res.set_header("Cache-Control", "no-store");
+    res.set_header("X-Frame-T-Ns", std::to_string(f->t_ns));
+    res.set_content(f->jpeg, "image/jpeg");
+  });
+  s.Get("/api/v1/features", [=, this](const httplib::Request& req, httplib::Response& res) {
+    const auto t = t_ns_param(req, res);
+    if (!t) return;
+    auto f = backend_.live_frame(*t);
+    if (!f) {
+      json_error(res, status_for(f.error()), f.error().message);
+      return;
+    }
+    res.set_header("Cache-Control", "no-store");
+    json_ok(res, {{"t_ns", f->t_ns},
+                  {"width", f->width},
+                  {"height", f->height},
+                  {"sourceWidth", f->source_width},
+                  {"sourceHeight", f->source_height},
+                  {"featuresAvailable", f->features_available},
+                  {"points", f->points}});
+  });
+
+  // The calibration wizard: every call but the state GET changes the service, so token first.
+  const auto reply = [](httplib::Response& res, const Result<nlohmann::json>& r, int status) {
+    if (!r) {
+      json_error(res, status_for(r.error()), r.error().message);
+      return;
+    }
+    res.status = status;
+    res.set_content(dump_lenient(*r), "application/json");
+  };
+  s.Post("/api/v1/calibration/session",
+         [=, this](const httplib::Request& req, httplib::Response& res) {
+           if (!authorised(req, res) || !within(req, res, options_.max_small_body)) return;
+           reply(res, backend_.calibration_session_start(req.body), 200);
+         });
+  s.Get("/api/v1/calibration/session", [=, this](const httplib::Request&, httplib::Response& res) {
+    reply(res, backend_.calibration_session_state(), 200);
+  });
+  s.Post("/api/v1/calibration/session/capture",
+         [=, this](const httplib::Request& req, httplib::Response& res) {
+           if (!authorised(req, res) || !within(req, res, options_.max_small_body)) return;
+           reply(res, backend_.calibration_session_capture(), 200);
+         });
+  s.Post("/api/v1/calibration/session/solve",
+         [=, this](const httplib::Request& req, httplib::Response& res) {
+           if (!authorised(req, res) || !within(req, res, options_.max_small_body)) return;
+           reply(res, backend_.calibration_session_solve(), 202);
+         });
+  s.Post("/api/v1/calibration/session/apply",
+         [=, this](const httplib::Request& req, httplib::Response& res) {
+           if (!authorised(req, res) || !within(req, res, options_.max_small_body)) return;
+           reply(res, backend_.calibration_session_apply(), 200);
+         });
+  s.Delete("/api/v1/calibration/session",
+           [=, this](const httplib::Request& req, httplib::Response& res) {
+             if (!authorised(req, res) || !within(req, res, options_.max_small_body)) return;
+             if (auto st = backend_.calibration_session_cancel(); !st) {
+               json_error(res, status_for(st.error()), st.error().message);
+               return;
+             }
+             json_ok(res, {{"ok", true}, {"state", "idle"}});
+           });
 
   s.Get("/api/v1/events", [this](const httplib::Request&, httplib::Response& res) {
     auto client = std::make_shared<SseClient>();

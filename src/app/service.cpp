@@ -7,7 +7,11 @@
 #include <chrono>
 #include <csignal>
 #include <cstdlib>
+#include <limits>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 
+#include "app/calib_session.hpp"
 #include "app/estimator_registry.hpp"
 #include "app/hardware_sources.hpp"
 #include "app/health_socket.hpp"
@@ -155,6 +159,19 @@ struct Service::Impl {
   std::atomic<bool> calib_busy{false};
   int calib_jobs{0};
 
+  // Dashboard live view: encoded on the estimator thread only while a client asked recently.
+  std::atomic<int64_t> live_wanted_ns{std::numeric_limits<int64_t>::min() / 2};
+  int64_t last_live_encode_ns{std::numeric_limits<int64_t>::min() / 2};  // estimator thread
+  std::mutex live_mutex;
+  std::deque<LiveFrame> live_frames;  // newest last
+
+  // Calibration wizard: a still from the primary camera, handed over by its capture thread.
+  std::mutex still_mutex;
+  std::condition_variable still_cv;
+  std::atomic<bool> still_wanted{false};
+  std::optional<Frame> still_frame;
+  CalibrationSession calib_session;
+
   std::thread capture_thread, capture2_thread, estimator_thread, health_thread;
 
   Status start();
@@ -165,6 +182,8 @@ struct Service::Impl {
   void capture_loop(capture::CameraSource& camera, int camera_id);
   void estimator_loop();
   void estimate_one(Frame& frame, int64_t& last_range_fed_ns);
+  void update_live_view(const Frame& frame, int64_t now_ns);
+  Result<Frame> grab_still();
   const CameraCalibration* vio_calibration(const Config& c, Mode m) const;
   void health_loop();
   health::HealthSnapshot build_snapshot(int64_t now_ns) const;
@@ -506,6 +525,8 @@ void Service::Impl::stop() {
   for (int id : subscriptions) self.bus_.unsubscribe(id);
   subscriptions.clear();
   frame_cv.notify_all();
+  still_cv.notify_all();
+  calib_session.shutdown();
   if (calib_thread.joinable()) calib_thread.join();
   if (estimator_thread.joinable()) estimator_thread.join();
   if (health_thread.joinable()) health_thread.join();
@@ -547,6 +568,12 @@ void Service::Impl::capture_loop(capture::CameraSource& camera, int camera_id) {
     }
     Frame f = std::move(**r);
     f.camera_id = camera_id;
+    if (camera_id == 0 && still_wanted.load()) {
+      std::lock_guard lock(still_mutex);
+      still_frame = Frame{f.t_exposure_ns, f.seq, 0, f.gray.clone()};  // camera buffers are reused
+      still_wanted = false;
+      still_cv.notify_all();
+    }
     if (src.imu_pull && camera_id == 0) {  // the IMU rides on the primary camera's clock
       for (const auto& s : src.imu_pull(f.t_exposure_ns + s_to_ns(src.imu_margin_s))) push_imu(s);
     }
@@ -639,6 +666,7 @@ void Service::Impl::estimate_one(Frame& frame, int64_t& last_range_fed_ns) {
   }
   auto out = est->add_frame(frame);
   const int64_t t_done = clock.now_ns();
+  update_live_view(frame, t_done);
   est_state = static_cast<int>(est->state());
   mavlink::Refusal refusal = mavlink::Refusal::kNoOutput;
   int64_t t_link = t_done;
@@ -687,6 +715,69 @@ void Service::Impl::estimate_one(Frame& frame, int64_t& last_range_fed_ns) {
   stats.latency.exposure_to_link_ms_max =
       std::max(stats.latency.exposure_to_link_ms_max,
                static_cast<double>(t_link - frame.t_exposure_ns) / 1e6);
+}
+
+void Service::Impl::update_live_view(const Frame& frame, int64_t now) {
+  const auto& lo = opt.live_view;
+  if (now - live_wanted_ns.load() > lo.idle_after_ns || now - last_live_encode_ns < lo.period_ns)
+    return;
+  auto feats = est->tracked_features();
+  // Show the camera the estimator tracks (hybrid: the flow camera), and only points that belong
+  // to this very frame; without tracked points, the primary camera.
+  if (feats && (feats->camera_id != frame.camera_id || feats->t_exposure_ns != frame.t_exposure_ns))
+    return;
+  if (!feats && frame.camera_id != 0) return;
+  if (frame.gray.empty() || frame.gray.cols <= 0) return;
+  last_live_encode_ns = now;
+  const double scale = std::min(1.0, static_cast<double>(lo.max_width_px) / frame.gray.cols);
+  cv::Mat small;
+  if (scale < 1.0) {
+    cv::resize(frame.gray, small,
+               cv::Size(std::max(1, static_cast<int>(std::lround(frame.gray.cols * scale))),
+                        std::max(1, static_cast<int>(std::lround(frame.gray.rows * scale)))),
+               0, 0, cv::INTER_AREA);
+  } else {
+    small = frame.gray;
+  }
+  std::vector<uchar> buf;
+  if (!cv::imencode(".jpg", small, buf, {cv::IMWRITE_JPEG_QUALITY, lo.jpeg_quality})) return;
+  LiveFrame lf;
+  lf.t_ns = frame.t_exposure_ns;
+  lf.width = small.cols;
+  lf.height = small.rows;
+  lf.source_width = frame.gray.cols;
+  lf.source_height = frame.gray.rows;
+  lf.jpeg.assign(buf.begin(), buf.end());
+  lf.features_available = feats.has_value();
+  if (feats) {
+    // Pixel centres map as (u + 0.5) · s − 0.5 (OpenCV convention on both images).
+    const double sx = static_cast<double>(small.cols) / frame.gray.cols;
+    const double sy = static_cast<double>(small.rows) / frame.gray.rows;
+    lf.points.reserve(feats->points_px.size());
+    for (const auto& p : feats->points_px)
+      lf.points.push_back({(p.x() + 0.5) * sx - 0.5, (p.y() + 0.5) * sy - 0.5});
+  }
+  std::lock_guard lock(live_mutex);
+  live_frames.push_back(std::move(lf));
+  while (live_frames.size() > std::max<std::size_t>(1, lo.kept)) live_frames.pop_front();
+}
+
+Result<Frame> Service::Impl::grab_still() {
+  if (src.calibration_frame) return src.calibration_frame();
+  std::unique_lock lock(still_mutex);
+  still_frame.reset();
+  still_wanted = true;
+  // A camera delivers within a frame period; a second covers slow USB cameras at 1–5 fps.
+  if (!still_cv.wait_for(lock, std::chrono::seconds(1),
+                         [&] { return still_frame.has_value() || stopping.load(); }) ||
+      !still_frame) {
+    still_wanted = false;
+    return fail(ErrorCode::kTimeout, "calibration session: no frame from camera {} within 1 s",
+                src.camera ? std::string(src.camera->name()) : std::string("?"));
+  }
+  Frame f = std::move(*still_frame);
+  still_frame.reset();
+  return f;
 }
 
 void Service::Impl::health_loop() {
@@ -1024,6 +1115,75 @@ Result<nlohmann::json> Service::start_calibration(const std::string& bundle_json
     m.calib_busy = false;
   });
   return nlohmann::json{{"job", job}, {"status", "queued"}};
+}
+
+Result<LiveFrame> Service::live_frame(std::optional<int64_t> t_ns) {
+  Impl& m = *impl_;
+  m.live_wanted_ns = m.clock.now_ns();
+  std::lock_guard lock(m.live_mutex);
+  if (m.live_frames.empty()) {
+    return fail(ErrorCode::kNotFound,
+                "no camera frame yet: the live view starts with the next estimated frame");
+  }
+  if (!t_ns) return m.live_frames.back();
+  for (const auto& f : m.live_frames) {
+    if (f.t_ns == *t_ns) return f;
+  }
+  return fail(ErrorCode::kNotFound, "frame t_ns={} is no longer kept (newest is {})", *t_ns,
+              m.live_frames.back().t_ns);
+}
+
+Result<nlohmann::json> Service::calibration_session_start(const std::string& body) {
+  auto grid = parse_session_start(body);
+  if (!grid) return tl::unexpected(grid.error());
+  return impl_->calib_session.start(*grid, calibration());
+}
+
+Result<nlohmann::json> Service::calibration_session_capture() {
+  if (impl_->calib_session.current() == CalibSessionState::kIdle) {
+    return fail(ErrorCode::kUnavailable,
+                "calibration session: not started (POST /api/v1/calibration/session first)");
+  }
+  auto f = impl_->grab_still();
+  if (!f) return tl::unexpected(f.error());
+  return impl_->calib_session.capture(*f);
+}
+
+Result<nlohmann::json> Service::calibration_session_state() {
+  return impl_->calib_session.state();
+}
+
+Result<nlohmann::json> Service::calibration_session_solve() {
+  Impl& m = *impl_;
+  auto progress = [this](std::string_view stage, double percent, std::string_view detail) {
+    bus_.publish(
+        Event{Topic::kCalibrationProgress,
+              {{"session", true}, {"stage", stage}, {"percent", percent}, {"detail", detail}},
+              impl_->clock.now_ns()});
+  };
+  auto done = [this](const nlohmann::json& state) {
+    nlohmann::json payload = {{"session", true}};
+    if (!state["error"].is_null())
+      payload["error"] = state["error"];
+    else
+      payload["result"] = state["result"];
+    bus_.publish(Event{Topic::kCalibrationComplete, payload, impl_->clock.now_ns()});
+  };
+  if (auto st = m.calib_session.solve(progress, done); !st) return tl::unexpected(st.error());
+  return m.calib_session.state();
+}
+
+Result<nlohmann::json> Service::calibration_session_apply() {
+  auto yaml = impl_->calib_session.camchain_for_apply();
+  if (!yaml) return tl::unexpected(yaml.error());
+  // The same validation, atomic write and live apply as a camchain upload.
+  if (auto st = upload_camchain(*yaml); !st) return tl::unexpected(st.error());
+  impl_->calib_session.mark_applied();
+  return nlohmann::json{{"ok", true}, {"camchainPath", camchain_path().string()}};
+}
+
+Status Service::calibration_session_cancel() {
+  return impl_->calib_session.cancel();
 }
 
 int Service::http_port() const {

@@ -75,6 +75,9 @@ struct ServiceSources {
   std::optional<Mode> suggested_mode;  ///< autodetect's suggestion
   std::string suggested_mode_reason;   ///< why
   std::vector<std::string> problems;   ///< devices configured or found but not usable (logged)
+  /// Frames the calibration wizard captures instead of the primary camera's (the simulator
+  /// renders its calibration board here); empty = the primary camera's next frame.
+  std::function<Result<Frame>()> calibration_frame;
   /// Called once with the router before the link starts: sources that follow FC telemetry
   /// subscribe here (the autopilot-in-the-loop simulator).
   std::function<void(mavlink::Router&)> attach_router;
@@ -82,6 +85,15 @@ struct ServiceSources {
 
 /// Builds the sources for a config (called once at start).
 using SourcesFactory = std::function<Result<ServiceSources>(const Config&)>;
+
+/// The dashboard's live camera view (GET /api/v1/frame, /features).
+struct LiveViewOptions {
+  int max_width_px{320};                 ///< frames are downscaled to at most this width
+  int jpeg_quality{70};                  ///< cv::imencode JPEG quality 0–100
+  int64_t period_ns{200 * kNsPerMs};     ///< at most one encode per period (≤ 5 Hz)
+  int64_t idle_after_ns{3 * kNsPerSec};  ///< no request for this long: stop encoding
+  std::size_t kept{4};                   ///< recent frames kept for ?t_ns= lookups
+};
 
 /// Service settings.
 struct ServiceOptions {
@@ -108,6 +120,7 @@ struct ServiceOptions {
   /// VIO modes: engine install layout (vendor/ and libexec/ under install_dir), ring size,
   /// supervision times and the engine's pose conventions.
   shim::VioEstimatorOptions vio;
+  LiveViewOptions live_view;  ///< dashboard live view (costs nothing while nobody watches)
 };
 
 /// Per-stage latency of the pipeline [ms], over the last window of frames.
@@ -156,6 +169,13 @@ class Service : public ApiBackend {
   Status set_mode(const std::string& mode) override;
   Status upload_camchain(const std::string& yaml) override;
   Result<nlohmann::json> start_calibration(const std::string& bundle_json) override;
+  Result<LiveFrame> live_frame(std::optional<int64_t> t_ns) override;
+  Result<nlohmann::json> calibration_session_start(const std::string& body) override;
+  Result<nlohmann::json> calibration_session_capture() override;
+  Result<nlohmann::json> calibration_session_state() override;
+  Result<nlohmann::json> calibration_session_solve() override;
+  Result<nlohmann::json> calibration_session_apply() override;
+  Status calibration_session_cancel() override;
 
   /// The event bus (subscribe for health ticks and calibration progress).
   EventBus& bus() { return bus_; }

@@ -11,6 +11,7 @@
 #include <cmath>
 
 #include "app/fc_truth.hpp"
+#include "calibration/testing/board_view.hpp"
 #include "capture_sim/sim_source.hpp"
 #include "mavlink/link.hpp"
 #include "sim/calibration.hpp"
@@ -75,6 +76,39 @@ uint16_t free_udp_port() {
 
 SimWorld::SimWorld(SimWorldOptions options, const Clock& clock)
     : options_(std::move(options)), clock_(clock) {}
+
+SimWorld::~SimWorld() = default;
+
+Result<Frame> SimWorld::calibration_view() {
+  namespace ct = calibration::testing;
+  std::lock_guard lock(board_mutex_);
+  if (!board_) {
+    auto raster = calibration::rasterize_board(options_.calibration_board, 12, 4);
+    if (!raster) return tl::unexpected(raster.error());
+    ct::BoardViewOptions vo;
+    vo.supersample = 2;  // one view per operator click: a little antialiasing is enough
+    vo.motion_blur_samples = 1;
+    board_ = std::make_unique<ct::BoardViewRenderer>(sim::CameraModel(options_.sim.camera),
+                                                     std::move(*raster), vo);
+    // The library's sweep is tuned for a 0.375 m board at 0.55 m: scale it to this distance.
+    ct::SweepOptions so;
+    const double k = options_.calibration_board_distance_m / so.distance_m;
+    so.distance_m *= k;
+    so.lateral_m *= k;
+    so.depth_m *= k;
+    board_sweep_ = std::make_unique<ct::BoardSweepTrajectory>(
+        options_.calibration_board, so, options_.sim.T_body_cam, options_.sim.seed);
+  }
+  // Views spread over the sweep's slow cycle so successive captures differ in tilt and place.
+  const double t = 0.5 + 0.83 * board_views_;
+  sim::Rng rng(sim::stream_seed(options_.sim.seed, 900 + static_cast<uint64_t>(board_views_)));
+  ++board_views_;
+  Frame f;
+  f.t_exposure_ns = clock_.now_ns();
+  f.seq = static_cast<uint64_t>(board_views_);
+  f.gray = board_->render({board_sweep_->camera_pose(t)}, rng);
+  return f;
+}
 
 Result<std::unique_ptr<SimWorld>> SimWorld::create(SimWorldOptions options, const Clock& clock) {
   options.sim.start_ns = clock.now_ns() + s_to_ns(options.lead_s);
@@ -143,6 +177,7 @@ SourcesFactory SimWorld::sources_factory() {
     fallback.placeholder = true;
     s.fallback_calibration = fallback;
     s.detected_camera_count = options_.secondary_T_body_cam ? 2 : 1;
+    s.calibration_frame = [this]() { return calibration_view(); };
     if (options_.rangefinder) {
       auto r = std::make_unique<rangefinder::SimRangeSensor>(
           [this](int64_t t_ns) {

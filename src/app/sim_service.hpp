@@ -15,6 +15,7 @@
 
 #include "app/service.hpp"
 #include "app/sim_run.hpp"
+#include "calibration/aprilgrid.hpp"
 #include "core/time.hpp"
 #include "mavlink/sim_fc.hpp"
 #include "rangefinder/sim.hpp"
@@ -23,6 +24,10 @@
 namespace vn::mavlink {
 class Link;
 }
+namespace vn::calibration::testing {
+class BoardViewRenderer;
+class BoardSweepTrajectory;
+}  // namespace vn::calibration::testing
 
 namespace vn::app {
 
@@ -34,6 +39,10 @@ struct SimWorldOptions {
   rangefinder::SimRangeOptions range;  ///< its noise and limits
   /// Mount of a second simulated camera (hybrid), same intrinsics and trajectory; none if unset.
   std::optional<Iso3> secondary_T_body_cam;
+  /// Board the calibration wizard's captures show (the session's default target).
+  calibration::AprilGrid calibration_board;
+  /// Camera distance from that board [m]; the sweep scales with it.
+  double calibration_board_distance_m{1.0};
 };
 
 /// A forward-looking mount for the simulator's second camera: optical axis along body +x, image
@@ -46,6 +55,9 @@ class SimWorld {
   /// Builds the truth simulator; frames start lead_s after now on `clock`.
   static Result<std::unique_ptr<SimWorld>> create(SimWorldOptions options,
                                                   const Clock& clock = MonotonicClock::instance());
+  ~SimWorld();
+  SimWorld(const SimWorld&) = delete;
+  SimWorld& operator=(const SimWorld&) = delete;
   /// A sources factory for ServiceOptions (call once: one camera, one rangefinder).
   SourcesFactory sources_factory();
   /// The rangefinder twin (after the factory ran; null if none), e.g. to unplug it.
@@ -60,6 +72,9 @@ class SimWorld {
   [[nodiscard]] CameraCalibration calibration() const;
   /// The second camera's (nullopt without secondary_T_body_cam).
   [[nodiscard]] std::optional<CameraCalibration> secondary_calibration() const;
+  /// What the primary camera sees of a calibration board held in front of it, a new view per
+  /// call along a sweep (tilts, corners), stamped now: the wizard's captures on the simulator.
+  Result<Frame> calibration_view();
 
  private:
   SimWorld(SimWorldOptions options, const Clock& clock);
@@ -68,6 +83,10 @@ class SimWorld {
   mutable std::mutex mutex_;
   std::optional<sim::Simulator> truth_;
   rangefinder::SimRangeSensor* range_{nullptr};
+  std::mutex board_mutex_;  // calibration_view runs on HTTP threads
+  std::unique_ptr<calibration::testing::BoardViewRenderer> board_;
+  std::unique_ptr<calibration::testing::BoardSweepTrajectory> board_sweep_;
+  int board_views_{0};
 };
 
 /// A simulated FC listening on udpin://127.0.0.1:PORT, stepped on its own thread.

@@ -2,6 +2,7 @@
 // Estimator interface: turns frames + IMU + range/scale into EstimatorOutput. Pure: no I/O,
 // no clocks (every input carries its own time).
 
+#include <cstdint>
 #include <memory>
 #include <optional>
 #include <string>
@@ -28,6 +29,13 @@ struct EstimatorEvent {
   std::string text;   ///< what happened
 };
 
+/// Feature positions an estimator tracked in one frame (the dashboard's live view).
+struct FeatureView {
+  int64_t t_exposure_ns{0};     ///< exposure stamp of the frame the points belong to
+  int camera_id{0};             ///< camera of that frame
+  std::vector<Vec2> points_px;  ///< tracked feature positions in that frame's pixels (u, v)
+};
+
 /// Base of every estimator. Inputs arrive in time order per stream; frames drive outputs.
 class Estimator {
  public:
@@ -52,6 +60,9 @@ class Estimator {
   virtual void reset() = 0;
   /// Events since the last call (the service logs them and shows them in the snapshot).
   virtual std::vector<EstimatorEvent> drain_events() { return {}; }
+  /// Features tracked in the newest frame processed; nullopt for estimators without image
+  /// features of their own (VIO runs in an external engine). Copies: call only when shown.
+  [[nodiscard]] virtual std::optional<FeatureView> tracked_features() const { return std::nullopt; }
 };
 
 }  // namespace vn::estimators

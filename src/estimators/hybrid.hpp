@@ -35,6 +35,10 @@ class HybridEstimator final : public Estimator {
   void reset() override;
   /// Both halves' events plus this estimator's own (VIO lost / back while flow keeps flowing).
   std::vector<EstimatorEvent> drain_events() override;
+  /// The flow half's features (the VIO engine's are not visible here).
+  [[nodiscard]] std::optional<FeatureView> tracked_features() const override {
+    return flow_->tracked_features();
+  }
 
   [[nodiscard]] EstimatorState vio_state() const { return vio_->state(); }
   [[nodiscard]] EstimatorState flow_state() const { return flow_->state(); }

@@ -214,8 +214,11 @@ std::optional<EstimatorOutput> FlowEstimatorBase::add_frame(const Frame& frame) 
     // A malformed frame breaks the chain: the next good frame starts over.
     processor_.reset();
     prev_frame_ns_.reset();
+    features_frame_ns_.reset();
     return std::nullopt;
   }
+  features_frame_ns_ = t;
+  features_camera_id_ = frame.camera_id;
   if (!prev_frame_ns_ || t - *prev_frame_ns_ > options_.max_frame_gap_ns) {
     if (prev_frame_ns_) {
       // Too long since the last frame to measure motion: restart the chain from this frame.
@@ -409,8 +412,20 @@ EstimatorOutput FlowEstimatorBase::emit() {
   return out;
 }
 
+std::optional<FeatureView> FlowEstimatorBase::tracked_features() const {
+  if (!features_frame_ns_) return std::nullopt;
+  FeatureView v;
+  v.t_exposure_ns = *features_frame_ns_;
+  v.camera_id = features_camera_id_;
+  v.points_px.reserve(processor_.features().size());
+  for (const auto& p : processor_.features())
+    v.points_px.emplace_back(static_cast<double>(p.x), static_cast<double>(p.y));
+  return v;
+}
+
 void FlowEstimatorBase::reset() {
   processor_.reset();
+  features_frame_ns_.reset();
   aligner_.clear();
   gyro_bias_.reset();
   sync_meter_.clear();

@@ -87,6 +87,8 @@ class FlowEstimatorBase : public Estimator {
   std::optional<EstimatorOutput> add_frame(const Frame& frame) override;
   [[nodiscard]] EstimatorState state() const override { return state_; }
   void reset() override;
+  /// The flow processor's current features, in the newest frame it processed.
+  [[nodiscard]] std::optional<FeatureView> tracked_features() const override;
 
   /// Optional attitude from the flight controller (q_world_body, FLU body, world z up), used
   /// for range tilt compensation instead of the internal gyro/accel filter while fresh.
@@ -155,6 +157,8 @@ class FlowEstimatorBase : public Estimator {
   EstimatorState state_{EstimatorState::kInit};
   int good_streak_{0};
   std::optional<int64_t> prev_frame_ns_;
+  std::optional<int64_t> features_frame_ns_;  // frame the processor's features belong to
+  int features_camera_id_{0};
   double frame_period_ns_{0.0};  // smoothed frame interval (0 = none yet)
   std::deque<PendingFrame> pending_;
   std::optional<Window> window_;
