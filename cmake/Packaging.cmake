@@ -2,8 +2,25 @@
 # them), the dashboard, a default config and a systemd unit (Type=notify with a watchdog).
 include(GNUInstallDirs)
 
-install(DIRECTORY ${CMAKE_SOURCE_DIR}/web/ DESTINATION ${CMAKE_INSTALL_DATADIR}/vision-nav/web
-        PATTERN "node_modules" EXCLUDE)
+# The dashboard is built (web/build.js: copy + strip, plain Node, what `npm run build` runs)
+# into the build tree and installed from there; without Node the sources are installed as they
+# are (they run unbuilt).
+find_program(VN_NODE node)
+set(VN_WEB_SOURCES ${CMAKE_SOURCE_DIR}/web/index.html ${CMAKE_SOURCE_DIR}/web/app.js
+                   ${CMAKE_SOURCE_DIR}/web/style.css ${CMAKE_SOURCE_DIR}/web/build.js)
+if(VN_NODE)
+  add_custom_command(
+    OUTPUT ${CMAKE_BINARY_DIR}/web/index.html ${CMAKE_BINARY_DIR}/web/app.js
+           ${CMAKE_BINARY_DIR}/web/style.css
+    COMMAND ${VN_NODE} ${CMAKE_SOURCE_DIR}/web/build.js --out ${CMAKE_BINARY_DIR}/web
+    DEPENDS ${VN_WEB_SOURCES}
+    COMMENT "Building the dashboard (web/build.js)")
+  add_custom_target(vn_web ALL DEPENDS ${CMAKE_BINARY_DIR}/web/index.html)
+  install(DIRECTORY ${CMAKE_BINARY_DIR}/web/ DESTINATION ${CMAKE_INSTALL_DATADIR}/vision-nav/web)
+else()
+  install(FILES ${CMAKE_SOURCE_DIR}/web/index.html ${CMAKE_SOURCE_DIR}/web/app.js
+                ${CMAKE_SOURCE_DIR}/web/style.css DESTINATION ${CMAKE_INSTALL_DATADIR}/vision-nav/web)
+endif()
 # /etc and the systemd unit dir are absolute on purpose: the service reads exactly these paths
 # whatever the prefix (DESTDIR staging still applies).
 install(FILES ${CMAKE_SOURCE_DIR}/packaging/vision-nav.yaml DESTINATION /etc/vision-nav)

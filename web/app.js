@@ -1,6 +1,10 @@
 // The operator's dashboard (DESIGN §11): reads /api/v1/health and the /api/v1/events stream,
-// switches mode, uploads a camchain. No dependencies, no build step: the service serves this
-// folder (web/) as HttpApiOptions::web_root.
+// switches mode, shows the tracked features on the live frame, runs the calibration wizard
+// through the service and uploads a camchain. No dependencies; `npm run build` copies and
+// minifies it into web/dist, which the service serves as HttpApiOptions::web_root.
+//
+// The API token lives in this page's memory; "remember in this tab" puts it in sessionStorage
+// (gone when the tab closes). Never localStorage, never in a URL.
 'use strict';
 (() => {
   const $ = (id) => document.getElementById(id);
@@ -51,6 +55,7 @@
       return;
     }
     loadConfig();
+    wizardPoll();
     if (es) es.close();
     es = new EventSource('api/v1/events');
     es.addEventListener('health', (e) => onHealth(JSON.parse(e.data)));
@@ -183,9 +188,14 @@
   function updateSwitch() {
     $('mode-switch').disabled = !health || !selectedMode || selectedMode === health.mode;
   }
+  const TOKEN_KEY = 'vn-token';
+  function rememberToken() {
+    if ($('token-remember').checked) sessionStorage.setItem(TOKEN_KEY, $('token').value.trim());
+    else sessionStorage.removeItem(TOKEN_KEY);
+  }
   function authHeaders() {
     const t = $('token').value.trim();
-    localStorage.setItem('vn-token', t);
+    rememberToken();
     return t ? { Authorization: 'Bearer ' + t } : {};
   }
   async function reason(r) {
@@ -317,11 +327,13 @@
   });
   function onProgress(p) {
     lastMsg = Date.now();
+    if (p.session) wizardPoll();
     $('calib-progress').value = Number(p.percent) || 0;
     text('calib-stage', `${p.stage || ''} ${fmt(p.percent, 0, '%')} ${p.detail || ''}`.trim());
   }
   function onComplete(c) {
     lastMsg = Date.now();
+    if (c.session) wizardPoll();
     const out = $('calib-result');
     if (c.error) {
       out.className = 'error';
@@ -335,7 +347,169 @@
       `cx ${fmt(r.cx, 1)} cy ${fmt(r.cy, 1)} · time offset ${r.timeshiftCamImuS == null ? '—' : (r.timeshiftCamImuS * 1000).toFixed(2) + ' ms'}`;
   }
 
-  $('token').value = localStorage.getItem('vn-token') || '';
+  // ---- live view: the newest frame with the estimator's tracked features -------------------
+  const FRAME_MS = 500; // ~2 Hz; the service encodes only while someone asks
+  let frameBusy = false;
+  async function refreshFrame() {
+    if (!connected || frameBusy || document.visibilityState === 'hidden') return;
+    frameBusy = true;
+    try {
+      const r = await fetch('api/v1/features', { cache: 'no-store' });
+      if (!r.ok) { frameMessage(await reason(r)); return; }
+      const f = await r.json();
+      // The image that very list belongs to (the service keeps the last few).
+      const img = await fetch('api/v1/frame?t_ns=' + encodeURIComponent(f.t_ns), { cache: 'no-store' });
+      if (!img.ok) { frameMessage(await reason(img)); return; }
+      const bitmap = await createImageBitmap(await img.blob());
+      drawFrame(bitmap, f);
+    } catch (e) {
+      frameMessage('the service is not reachable');
+    } finally {
+      frameBusy = false;
+    }
+  }
+  function frameMessage(msg) {
+    $('frame-canvas').hidden = true;
+    $('frame-msg').hidden = false;
+    text('frame-msg', msg);
+    text('frame-count', '—');
+  }
+  function drawFrame(bitmap, f) {
+    const c = $('frame-canvas');
+    c.width = f.width;
+    c.height = f.height;
+    const g = c.getContext('2d');
+    g.drawImage(bitmap, 0, 0, f.width, f.height);
+    g.fillStyle = '#00ff66';
+    for (const [u, v] of f.points) {
+      g.beginPath();
+      g.arc(u + 0.5, v + 0.5, 2, 0, 2 * Math.PI); // pixel centres at integers: +0.5 on a canvas
+      g.fill();
+    }
+    c.dataset.tNs = String(f.t_ns);
+    c.dataset.points = String(f.points.length);
+    c.dataset.pointsJson = JSON.stringify(f.points);
+    c.hidden = false;
+    $('frame-msg').hidden = !!f.featuresAvailable;
+    text('frame-msg', f.featuresAvailable ? '' : 'This estimator tracks no image features (VIO runs in its engine).');
+    text('frame-count', `${f.points.length} features`);
+  }
+  setInterval(refreshFrame, FRAME_MS);
+
+  // ---- calibration wizard (through the service's camera) ------------------------------------
+  let wizard = null; // the session state from the service
+  async function wizardCall(method, pathPart) {
+    const r = await fetch('api/v1/calibration/session' + pathPart, {
+      method, headers: { 'Content-Type': 'application/json', ...authHeaders() }, body: method === 'DELETE' ? undefined : '{}',
+    });
+    const body = await r.json().catch(() => ({}));
+    if (!r.ok) throw new Error(body.reason || `HTTP ${r.status}`);
+    return body;
+  }
+  async function wizardAction(label, fn) {
+    try {
+      await fn();
+    } catch (e) {
+      message('wiz-msg', false, `${label} refused: ${e.message === 'Failed to fetch' ? 'the service is not reachable' : e.message}`);
+    }
+  }
+  async function wizardPoll() {
+    try {
+      const r = await fetch('api/v1/calibration/session', { cache: 'no-store' });
+      if (r.ok) renderWizard(await r.json());
+    } catch (e) { /* the health loop notices a dead service */ }
+  }
+  function renderWizard(w) {
+    wizard = w;
+    const st = w.state;
+    text('wiz-state', st);
+    $('wiz-capture').disabled = !(st === 'capturing' || st === 'solved' || st === 'failed');
+    $('wiz-solve').disabled = !(st === 'capturing' || st === 'failed') || w.acceptedFrames < w.minFrames;
+    $('wiz-apply').disabled = st !== 'solved';
+    $('wiz-cancel').disabled = st === 'idle';
+    const cov = w.coverage || { cols: 0, rows: 0, cells: [] };
+    const rows = [];
+    for (let y = 0; y < cov.rows; ++y) {
+      const tr = document.createElement('tr');
+      for (let x = 0; x < cov.cols; ++x) {
+        const td = document.createElement('td');
+        const n = cov.cells[y * cov.cols + x];
+        if (n > 0) td.className = 'covered';
+        td.title = `${n} corners`;
+        tr.appendChild(td);
+      }
+      rows.push(tr);
+    }
+    $('wiz-grid').replaceChildren(...rows);
+    $('wiz-grid').dataset.covered = String(cov.cells.filter((n) => n > 0).length);
+    text('wiz-covered', st === 'idle' ? '—' : `${Math.round((cov.coveredFraction || 0) * 100)}% · ${w.acceptedFrames}/${w.minFrames} frames · ${w.tiltedFrames} tilted`);
+    $('wiz-frames').replaceChildren(...(w.frames || []).map((f, i) => {
+      const li = document.createElement('li');
+      li.textContent = `${f.tags} tags${f.accepted ? '' : ' (not enough)'}${f.tiltDeg == null ? '' : ', tilt ' + Math.round(f.tiltDeg) + '°'}`;
+      li.className = f.accepted ? '' : 'rejected';
+      li.dataset.tags = String(f.tags);
+      li.dataset.index = String(i);
+      return li;
+    }));
+    $('wiz-guidance').replaceChildren(...(w.guidance || []).map((g) => {
+      const li = document.createElement('li');
+      li.textContent = g;
+      return li;
+    }));
+    if (w.progress) onProgressView(w.progress);
+    if (st === 'solved' && w.result) {
+      showResult(w.result);
+      if ($('wiz-msg').textContent === 'Solving…') message('wiz-msg', true, 'Solved: check the result, then apply.');
+    }
+    if (st === 'failed' && w.error) { $('calib-result').className = 'error'; text('calib-result', 'Calibration failed: ' + w.error); }
+    if (st === 'solving') setTimeout(wizardPoll, 1000);
+  }
+  function onProgressView(p) {
+    $('calib-progress').value = Number(p.percent) || 0;
+    text('calib-stage', `${p.stage || ''} ${fmt(p.percent, 0, '%')} ${p.detail || ''}`.trim());
+  }
+  function showResult(r) {
+    const out = $('calib-result');
+    out.className = 'okmsg';
+    const d = (r.distortion || []).map((k) => Number(k).toFixed(4)).join(', ');
+    out.textContent = `RMS ${fmt(r.reprojectionRmsPx, 3, ' px')} · fx ${fmt(r.fx, 1)} fy ${fmt(r.fy, 1)} ` +
+      `cx ${fmt(r.cx, 1)} cy ${fmt(r.cy, 1)} · distortion [${d}] · ` +
+      `time offset ${r.timeshiftCamImuS == null ? 'not estimated (kept)' : (r.timeshiftCamImuS * 1000).toFixed(2) + ' ms'}`;
+    out.dataset.rms = String(r.reprojectionRmsPx);
+  }
+  $('wiz-start').addEventListener('click', () => wizardAction('Start', async () => {
+    renderWizard(await wizardCall('POST', ''));
+    text('calib-result', '');
+    message('wiz-msg', true, 'Session started: hold the board in front of the camera and capture.');
+  }));
+  $('wiz-capture').addEventListener('click', () => wizardAction('Capture', async () => {
+    const c = await wizardCall('POST', '/capture');
+    renderWizard(c.session);
+    message('wiz-msg', c.accepted, `Frame ${c.index + 1}: ${c.tagCount} tags` + (c.accepted ? '' : ` — ${c.reason}`));
+  }));
+  $('wiz-solve').addEventListener('click', () => wizardAction('Solve', async () => {
+    renderWizard(await wizardCall('POST', '/solve'));
+    message('wiz-msg', true, 'Solving…');
+  }));
+  $('wiz-apply').addEventListener('click', () => wizardAction('Apply', async () => {
+    await wizardCall('POST', '/apply');
+    message('wiz-msg', true, 'Calibration applied');
+    wizardPoll();
+  }));
+  $('wiz-cancel').addEventListener('click', () => wizardAction('Cancel', async () => {
+    await wizardCall('DELETE', '');
+    message('wiz-msg', true, 'Session cancelled');
+    wizardPoll();
+  }));
+
+  // Any token kept by an older page in localStorage is dropped: it outlived every tab.
+  localStorage.removeItem(TOKEN_KEY);
+  const kept = sessionStorage.getItem(TOKEN_KEY);
+  $('token').value = kept || '';
+  $('token-remember').checked = kept !== null;
+  $('token-remember').addEventListener('change', rememberToken);
+  $('token').addEventListener('change', rememberToken);
   renderParams();
   connect();
+  wizardPoll();
 })();

@@ -43,6 +43,16 @@ cam0:
 // Principal point outside the 640x480 image: parse_camchain must refuse it, naming the field.
 const BAD_CAMCHAIN = VALID_CAMCHAIN.replace('[420.0, 421.0, 320.0, 240.0]', '[420.0, 421.0, 900.0, 240.0]');
 
+/** The dashboard as web/build.js builds it (what the service and `cmake --install` serve). */
+let builtWeb = null;
+function webRoot() {
+  if (!builtWeb) {
+    builtWeb = path.join(process.env.VN_BUILD_DIR, 'browser-web');
+    require(path.join(REPO, 'web', 'build.js')).build(builtWeb);
+  }
+  return builtWeb;
+}
+
 function artifactsDir() {
   const dir = path.join(process.env.VN_BUILD_DIR, 'browser-artifacts');
   fs.mkdirSync(dir, { recursive: true });
@@ -55,7 +65,7 @@ async function startFixture() {
   if (!dir) throw new Error('VN_BUILD_DIR is not set: run as VN_BUILD_DIR=<abs build dir> npm test');
   const exe = path.join(dir, 'tests', 'unit', 'browser_fixture', 'dashboard_fixture_server');
   if (!fs.existsSync(exe)) throw new Error(`fixture not found at ${exe}: build the CMake target dashboard_fixture_server`);
-  const child = spawn(exe, ['--port', '0', '--token', TOKEN, '--web-root', path.join(REPO, 'web'), '--tick-ms', '200'],
+  const child = spawn(exe, ['--port', '0', '--token', TOKEN, '--web-root', webRoot(), '--tick-ms', '200'],
     { stdio: ['pipe', 'pipe', 'inherit'] });
   const lines = readline.createInterface({ input: child.stdout });
   const waiting = [];
@@ -125,8 +135,9 @@ test('cards show the live values the API reports', async () => {
   const rows = await page.$$eval('#prearm tr', (trs) => trs.map((t) => [t.dataset.id, t.dataset.severity]));
   assert.deepEqual(rows, [['companion_active', 'ok'], ['flow_quality', 'ok'], ['rangefinder', 'ok']]);
   assert.equal(await textOf('#armable'), 'ARMABLE');
-  // No frame endpoint exists: the card says so instead of showing a fake image.
-  assert.equal(await textOf('#frame-msg'), 'No frame stream from this service.');
+  // The fixture has no live view: the card shows the API's reason instead of a fake image.
+  await until(() => document.getElementById('frame-msg').textContent === 'this service has no live camera view');
+  assert.equal(await page.isHidden('#frame-canvas'), true);
   // ArduPilot (from the config) flow parameters.
   assert.equal(await page.inputValue('#fw'), 'ardupilot');
   const params = await page.$$eval('#params tr', (trs) => trs.map((t) => t.children[0].textContent + '=' + t.children[1].textContent));

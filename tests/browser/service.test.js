@@ -29,6 +29,16 @@ let browser;
 let page;
 let base;
 
+/** The dashboard as web/build.js builds it (what the service and `cmake --install` serve). */
+let builtWeb = null;
+function webRoot() {
+  if (!builtWeb) {
+    builtWeb = path.join(process.env.VN_BUILD_DIR, 'browser-web');
+    require(path.join(REPO, 'web', 'build.js')).build(builtWeb);
+  }
+  return builtWeb;
+}
+
 function artifactsDir() {
   const dir = path.join(process.env.VN_BUILD_DIR, 'browser-artifacts');
   fs.mkdirSync(dir, { recursive: true });
@@ -50,7 +60,7 @@ async function startService(port) {
   if (!dir) throw new Error('VN_BUILD_DIR is not set: run as VN_BUILD_DIR=<abs build dir> npm test');
   const exe = path.join(dir, 'apps', 'vision-nav', 'vision-nav');
   if (!fs.existsSync(exe)) throw new Error(`vision-nav not found at ${exe}: build the CMake target vision-nav`);
-  const child = spawn(exe, ['serve-sim', '--http-port', String(port), '--token', TOKEN, '--web-root', path.join(REPO, 'web'),
+  const child = spawn(exe, ['serve-sim', '--http-port', String(port), '--token', TOKEN, '--web-root', webRoot(),
     '--duration', '3600', '--data-dir', dataDir], { stdio: ['ignore', 'ignore', 'inherit'] });
   let code = null;
   const exited = new Promise((resolve) => child.on('exit', (c, sig) => { code = c ?? sig; resolve(code); }));
@@ -104,6 +114,85 @@ test('cards show what the real service reports', async () => {
   const ids = await page.$$eval('#prearm tr', (trs) => trs.map((t) => t.dataset.id));
   assert.deepEqual(ids, (h.preArmReport?.checks ?? []).map((c) => c.id));
   await page.screenshot({ path: path.join(artifactsDir(), 'service.png'), fullPage: true });
+});
+
+test('the live view draws the frame with the tracked features /api/v1/features reports', async () => {
+  await until(() => !document.getElementById('frame-canvas').hidden &&
+    Number(document.getElementById('frame-canvas').dataset.points || 0) >= 20);
+  // What the page drew, and what the API says about that very frame (kept for a few frames).
+  let shown;
+  let api;
+  for (let i = 0; i < 20 && !api; ++i) {
+    shown = await page.$eval('#frame-canvas', (c) => ({ t: c.dataset.tNs, points: JSON.parse(c.dataset.pointsJson), w: c.width, h: c.height }));
+    const r = await fetch(`${base}/api/v1/features?t_ns=${shown.t}`);
+    if (r.ok) api = await r.json();
+  }
+  assert.ok(api, 'the frame the page showed was never still kept by the service');
+  assert.ok(shown.points.length >= 20, `only ${shown.points.length} features drawn`);
+  assert.deepEqual(shown.points, api.points);
+  assert.equal(shown.w, api.width);
+  assert.equal(shown.h, api.height);
+  assert.ok(api.width <= 320, `frame ${api.width} px wide`);
+  assert.equal(await textOf('#frame-count'), `${api.points.length} features`);
+  // The canvas holds an image (not a blank) and a dot at the features (the page may have moved on
+  // to a newer frame: check the pixels of the one it shows now).
+  const px = await page.$eval('#frame-canvas', (c) => {
+    const pts = JSON.parse(c.dataset.pointsJson);
+    const g = c.getContext('2d');
+    const img = g.getImageData(0, 0, c.width, c.height).data;
+    let sum = 0, sq = 0, n = 0;
+    for (let i = 0; i < img.length; i += 4) { sum += img[i]; sq += img[i] * img[i]; ++n; }
+    const mean = sum / n;
+    const dots = pts.filter(([u, v]) => {
+      const d = g.getImageData(Math.round(u), Math.round(v), 1, 1).data;
+      return d[0] < 60 && d[1] > 200 && d[2] > 60 && d[2] < 150; // #00ff66
+    }).length;
+    return { std: Math.sqrt(sq / n - mean * mean), dots, total: pts.length };
+  });
+  assert.ok(px.std > 10, `canvas looks blank (std ${px.std})`);
+  assert.ok(px.dots >= 0.9 * px.total, `${px.dots} of ${px.total} features drawn as dots`);
+  await page.locator('#frame-card').screenshot({ path: path.join(artifactsDir(), 'service-live-view.png') });
+});
+
+test('the calibration wizard captures the simulated board, solves, applies; intrinsics become loaded', async () => {
+  assert.equal((await fetchHealth()).cameraIntrinsicsLoaded, false);
+  await page.click('#wiz-start');
+  await until(() => document.getElementById('wiz-state').textContent === 'capturing');
+  // Refused without the token: the page shows the API's reason.
+  await page.fill('#token', '');
+  await page.click('#wiz-capture');
+  await until(() => document.getElementById('wiz-msg').textContent.startsWith('Capture refused'));
+  assert.equal(await textOf('#wiz-msg'), 'Capture refused: missing or wrong bearer token');
+  assert.equal(await page.$$eval('#wiz-frames li', (l) => l.length), 0);
+  await page.screenshot({ path: path.join(artifactsDir(), 'service-wizard-refused.png'), fullPage: true });
+  await page.fill('#token', TOKEN);
+  for (let i = 1; i <= 8; ++i) {
+    await page.click('#wiz-capture');
+    await until((n) => document.querySelectorAll('#wiz-frames li').length === n, i);
+  }
+  const state = await (await fetch(base + '/api/v1/calibration/session')).json();
+  const tags = await page.$$eval('#wiz-frames li', (l) => l.map((li) => Number(li.dataset.tags)));
+  assert.deepEqual(tags, state.frames.map((f) => f.tags));
+  assert.ok(tags.filter((n) => n >= state.minTags).length >= 5, `detections per frame: ${tags}`);
+  assert.equal(Number(await page.getAttribute('#wiz-grid', 'data-covered')), state.coverage.cells.filter((n) => n > 0).length);
+  const guidance = await page.$$eval('#wiz-guidance li', (l) => l.map((li) => li.textContent));
+  assert.deepEqual(guidance, state.guidance);
+  await page.screenshot({ path: path.join(artifactsDir(), 'service-wizard-captured.png'), fullPage: true });
+
+  await page.click('#wiz-solve');
+  await until(() => document.getElementById('calib-result').dataset.rms !== undefined);
+  const solved = await (await fetch(base + '/api/v1/calibration/session')).json();
+  assert.equal(solved.state, 'solved');
+  assert.ok(solved.result.reprojectionRmsPx < 1.0, `RMS ${solved.result.reprojectionRmsPx}`);
+  assert.match(await textOf('#calib-result'), new RegExp(`^RMS ${solved.result.reprojectionRmsPx.toFixed(3)} px · fx ${solved.result.fx.toFixed(1)}`));
+  assert.equal(await page.getAttribute('#calib-progress', 'value'), '100');
+  await page.screenshot({ path: path.join(artifactsDir(), 'service-wizard-solved.png'), fullPage: true });
+
+  await page.click('#wiz-apply');
+  await until(() => document.getElementById('wiz-msg').textContent === 'Calibration applied');
+  await until(() => document.getElementById('s-calib').textContent === 'intrinsics loaded');
+  assert.equal((await fetchHealth()).cameraIntrinsicsLoaded, true);
+  await page.screenshot({ path: path.join(artifactsDir(), 'service-wizard-applied.png'), fullPage: true });
 });
 
 test('a mode switch through the page changes the service', async () => {
