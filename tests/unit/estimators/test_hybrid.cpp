@@ -29,6 +29,12 @@ class Half final : public Estimator {
   }
   [[nodiscard]] EstimatorState state() const override { return st; }
   void reset() override { ++resets; }
+  [[nodiscard]] std::optional<FeatureView> tracked_features() const override {
+    if (frames.empty()) return std::nullopt;
+    return FeatureView{100 + static_cast<int64_t>(frames.size()),
+                       frames.back(),
+                       {Vec2(mode_ == OutputMode::kVio ? 1.0 : 2.0, 3.0)}};
+  }
   EstimatorState st{EstimatorState::kConverged};
   std::vector<int> frames;
   int imu{0}, ranges{0}, resets{0};
@@ -124,6 +130,27 @@ TEST(EstimatorRegistry, ReplaceMakesAnUnavailableEntryBuildable) {
         return fail(ErrorCode::kInternal, "x");
       }));
   EXPECT_FALSE(builtin_registry().available("vio"));  // the built-in one is untouched
+}
+
+}  // namespace
+}  // namespace vn::estimators
+
+namespace vn::estimators {
+namespace {
+
+// The live view shows the flow half's features: the VIO half's points never leak into it.
+TEST(HybridEstimator, TrackedFeaturesAreTheFlowHalfs) {
+  HybridEstimator h(std::make_unique<Half>(OutputMode::kVio), 1,
+                    std::make_unique<Half>(OutputMode::kOpticalFlow), 0);
+  (void)h.add_frame(frame(1, 10));  // VIO only so far
+  EXPECT_FALSE(h.tracked_features().has_value());
+  (void)h.add_frame(frame(0, 11));
+  (void)h.add_frame(frame(1, 12));
+  auto v = h.tracked_features();
+  ASSERT_TRUE(v.has_value());
+  EXPECT_EQ(v->camera_id, 0);
+  ASSERT_EQ(v->points_px.size(), 1u);
+  EXPECT_EQ(v->points_px[0].x(), 2.0);
 }
 
 }  // namespace

@@ -632,3 +632,46 @@ TEST(OpticalFlowEstimator, ResetStartsFromInit) {
 
 }  // namespace
 }  // namespace vn::estimators
+
+namespace vn::estimators {
+namespace {
+
+// The dashboard's live view reads these: the points belong to the newest processed frame, a
+// frame the estimator refuses (duplicate stamp) does not re-label them, reset() forgets them.
+TEST(OpticalFlowEstimator, TrackedFeaturesAreThoseOfTheNewestProcessedFrame) {
+  const CameraCalibration cal = calibration();
+  auto est = make_of(params_for(cal));
+  ASSERT_TRUE(est);
+  EXPECT_FALSE(est->tracked_features().has_value());
+  PlaneScene scene(2.0);
+  Frame f;
+  f.camera_id = 1;
+  for (int k = 0; k < 3; ++k) {
+    f.t_exposure_ns = 5 * kNsPerSec + k * 33'333'333;
+    f.gray = scene.render(Mat3::Identity(), Vec3(0.01 * k, 0, 0));
+    (void)est->add_frame(f);
+  }
+  auto v = est->tracked_features();
+  ASSERT_TRUE(v.has_value());
+  EXPECT_EQ(v->t_exposure_ns, 5 * kNsPerSec + 2 * 33'333'333);
+  EXPECT_EQ(v->camera_id, 1);
+  ASSERT_GE(v->points_px.size(), 20u);
+  for (const auto& p : v->points_px) {
+    EXPECT_GE(p.x(), 0.0);
+    EXPECT_LT(p.x(), cal.width);
+    EXPECT_GE(p.y(), 0.0);
+    EXPECT_LT(p.y(), cal.height);
+  }
+  // A duplicate stamp is refused before tracking: the view keeps the old frame's stamp.
+  f.gray = scene.render(Mat3::Identity(), Vec3(0.5, 0, 0));
+  (void)est->add_frame(f);
+  auto again = est->tracked_features();
+  ASSERT_TRUE(again.has_value());
+  EXPECT_EQ(again->t_exposure_ns, v->t_exposure_ns);
+  EXPECT_EQ(again->points_px.size(), v->points_px.size());
+  est->reset();
+  EXPECT_FALSE(est->tracked_features().has_value());
+}
+
+}  // namespace
+}  // namespace vn::estimators
