@@ -166,6 +166,7 @@ struct Service::Impl {
   std::deque<LiveFrame> live_frames;  // newest last
 
   // Calibration wizard: a still from the primary camera, handed over by its capture thread.
+  std::mutex still_request_mutex;  // one capture request at a time
   std::mutex still_mutex;
   std::condition_variable still_cv;
   std::atomic<bool> still_wanted{false};
@@ -763,6 +764,7 @@ void Service::Impl::update_live_view(const Frame& frame, int64_t now) {
 }
 
 Result<Frame> Service::Impl::grab_still() {
+  std::lock_guard request(still_request_mutex);
   if (src.calibration_frame) return src.calibration_frame();
   std::unique_lock lock(still_mutex);
   still_frame.reset();

@@ -43,7 +43,9 @@ struct Rig {
 };
 
 // The small world, at 320×240 for the wizard (board tags need ~4 px per bit).
-void make_rig(Rig& rig, bool wizard_size) {
+// camera_stills: drop the simulator's board view, so captures take the camera's own frames
+// (the path real hardware takes: a still handed over by the capture thread).
+void make_rig(Rig& rig, bool wizard_size, bool camera_stills = false) {
   std::string tmpl = (std::filesystem::temp_directory_path() / "vn_dash_XXXXXX").string();
   ASSERT_NE(::mkdtemp(tmpl.data()), nullptr);
   rig.dir = tmpl;
@@ -66,8 +68,15 @@ void make_rig(Rig& rig, bool wizard_size) {
   Config config = vn::testing::small_flow_config(rig.fc->companion_url(), rig.dir);
   config.camera.width = wo.sim.camera.width;
   config.camera.height = wo.sim.camera.height;
-  rig.service =
-      std::make_unique<Service>(vn::testing::sim_service_options(config, *rig.world, kToken));
+  auto so = vn::testing::sim_service_options(config, *rig.world, kToken);
+  if (camera_stills) {
+    so.sources = [factory = so.sources](const Config& c) -> Result<ServiceSources> {
+      auto made = factory(c);
+      if (made) made->calibration_frame = nullptr;
+      return made;
+    };
+  }
+  rig.service = std::make_unique<Service>(std::move(so));
   ASSERT_TRUE(rig.service->start());
   rig.client = std::make_unique<httplib::Client>("127.0.0.1", rig.service->http_port());
   rig.client->set_read_timeout(30, 0);
@@ -124,6 +133,37 @@ TEST(DashboardService, LiveViewServesTheTrackedFeaturesOfTheServedFrame) {
   cv::Scalar mean, stddev;
   cv::meanStdDev(img, mean, stddev);
   EXPECT_GT(stddev[0], 5.0);
+  drop_rig(rig);
+}
+
+TEST(DashboardService, WithoutABoardViewCaptureTakesTheCamerasOwnFrame) {
+  Rig rig;
+  make_rig(rig, false, true);
+  const httplib::Headers auth = {{"Authorization", std::string("Bearer ") + kToken}};
+  ASSERT_TRUE(wait_for([&] { return rig.service->pipeline_stats().frames_captured > 5; }, 60s));
+  auto r = rig.client->Post("/api/v1/calibration/session", auth, "{}", "application/json");
+  ASSERT_TRUE(r);
+  ASSERT_EQ(r->status, 200) << r->body;
+  int64_t last_t = 0;
+  for (int i = 0; i < 2; ++i) {
+    r = rig.client->Post("/api/v1/calibration/session/capture", auth, "", "application/json");
+    ASSERT_TRUE(r);
+    ASSERT_EQ(r->status, 200) << r->body;
+    const auto j = nlohmann::json::parse(r->body);
+    // The simulated ground has no board: captured, not accepted, with the detector's reason.
+    EXPECT_EQ(j["width"], 160);
+    EXPECT_EQ(j["height"], 120);
+    EXPECT_EQ(j["accepted"], false);
+    EXPECT_TRUE(j["reason"].is_string());
+    EXPECT_GT(j["tNs"].get<int64_t>(), last_t);  // a fresh frame each time
+    last_t = j["tNs"].get<int64_t>();
+  }
+  r = rig.client->Post("/api/v1/calibration/session/solve", auth, "", "application/json");
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 409);
+  EXPECT_EQ(
+      nlohmann::json::parse(r->body)["reason"],
+      "calibration session: only 0 of 2 captured frames show >= 8 board tags; need 5 to solve");
   drop_rig(rig);
 }
 
