@@ -80,7 +80,11 @@ std::string_view to_string(CalibSessionState s) {
   return "idle";
 }
 
-CalibrationSession::CalibrationSession(CalibSessionOptions options) : opt_(std::move(options)) {}
+CalibrationSession::CalibrationSession(const CalibSessionOptions& options) : opt_(options) {
+  // A grid needs at least one cell each way (the guidance splits it in thirds).
+  opt_.coverage_cols = std::max(1, opt_.coverage_cols);
+  opt_.coverage_rows = std::max(1, opt_.coverage_rows);
+}
 
 CalibrationSession::~CalibrationSession() {
   join_solver();
@@ -132,7 +136,8 @@ Result<nlohmann::json> CalibrationSession::start(const std::optional<calibration
   current_ = current;
   detector_ = std::move(*det);
   frames_.clear();
-  cells_.assign(static_cast<size_t>(opt_.coverage_cols * opt_.coverage_rows), 0);
+  const int cells = opt_.coverage_cols * opt_.coverage_rows;
+  cells_.assign(static_cast<size_t>(cells), 0);
   progress_ = nullptr;
   result_.reset();
   error_.clear();
@@ -196,7 +201,8 @@ Result<nlohmann::json> CalibrationSession::capture(const Frame& frame) {
                                 0, opt_.coverage_cols - 1);
       const int cy = std::clamp(static_cast<int>(static_cast<double>(p.y) / h * opt_.coverage_rows),
                                 0, opt_.coverage_rows - 1);
-      ++cells_[static_cast<size_t>(cy * opt_.coverage_cols + cx)];
+      const int cell = cy * opt_.coverage_cols + cx;
+      ++cells_[static_cast<size_t>(cell)];
     }
   }
   frames_.push_back(c);
@@ -254,8 +260,9 @@ std::vector<std::string> CalibrationSession::guidance_locked() const {
     for (int x = 0; x < opt_.coverage_cols; ++x) {
       const int rx = std::min(2, x * 3 / opt_.coverage_cols);
       const int ry = std::min(2, y * 3 / opt_.coverage_rows);
-      region[static_cast<size_t>(ry * 3 + rx)] +=
-          cells_[static_cast<size_t>(y * opt_.coverage_cols + x)];
+      const int r = ry * 3 + rx;
+      const int cell = y * opt_.coverage_cols + x;
+      region[static_cast<size_t>(r)] += cells_[static_cast<size_t>(cell)];
     }
   }
   std::vector<std::string> missing;

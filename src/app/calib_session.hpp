@@ -59,7 +59,7 @@ class CalibrationSession {
   /// Called once on the solve thread when it ends: the state JSON after the solve.
   using DoneFn = std::function<void(const nlohmann::json& state)>;
 
-  explicit CalibrationSession(CalibSessionOptions options = {});
+  explicit CalibrationSession(const CalibSessionOptions& options = {});
   ~CalibrationSession();
   CalibrationSession(const CalibrationSession&) = delete;
   CalibrationSession& operator=(const CalibrationSession&) = delete;
