@@ -92,7 +92,7 @@ struct LiveViewOptions {
   int jpeg_quality{70};                  ///< cv::imencode JPEG quality 0–100
   int64_t period_ns{200 * kNsPerMs};     ///< at most one encode per period (≤ 5 Hz)
   int64_t idle_after_ns{3 * kNsPerSec};  ///< no request for this long: stop encoding
-  std::size_t kept{4};                   ///< recent frames kept for ?t_ns= lookups
+  std::size_t kept{8};                   ///< recent frames kept for ?t_ns= lookups
 };
 
 /// Service settings.

@@ -123,7 +123,11 @@ test('the live view draws the frame with the tracked features /api/v1/features r
   let shown;
   let api;
   for (let i = 0; i < 20 && !api; ++i) {
-    shown = await page.$eval('#frame-canvas', (c) => ({ t: c.dataset.tNs, points: JSON.parse(c.dataset.pointsJson), w: c.width, h: c.height }));
+    // One evaluation: the page redraws every 500 ms, so every field must come from the same frame.
+    shown = await page.$eval('#frame-canvas', (c) => ({
+      t: c.dataset.tNs, points: JSON.parse(c.dataset.pointsJson), w: c.width, h: c.height,
+      count: document.getElementById('frame-count').textContent,
+    }));
     const r = await fetch(`${base}/api/v1/features?t_ns=${shown.t}`);
     if (r.ok) api = await r.json();
   }
@@ -133,7 +137,7 @@ test('the live view draws the frame with the tracked features /api/v1/features r
   assert.equal(shown.w, api.width);
   assert.equal(shown.h, api.height);
   assert.ok(api.width <= 320, `frame ${api.width} px wide`);
-  assert.equal(await textOf('#frame-count'), `${api.points.length} features`);
+  assert.equal(shown.count, `${api.points.length} features`);
   // The canvas holds an image (not a blank) and a dot at the features (the page may have moved on
   // to a newer frame: check the pixels of the one it shows now).
   const px = await page.$eval('#frame-canvas', (c) => {
