@@ -210,13 +210,16 @@ void HttpApi::install_routes() {
       return;
     }
     res.set_header("Cache-Control", "no-store");
+    // Element by element: GCC 12 -O2 sees a null dereference in nlohmann's std::array path.
+    nlohmann::json points = nlohmann::json::array();
+    for (const auto& p : f->points) points.push_back(nlohmann::json::array({p[0], p[1]}));
     json_ok(res, {{"t_ns", f->t_ns},
                   {"width", f->width},
                   {"height", f->height},
                   {"sourceWidth", f->source_width},
                   {"sourceHeight", f->source_height},
                   {"featuresAvailable", f->features_available},
-                  {"points", f->points}});
+                  {"points", std::move(points)}});
   });
 
   // The calibration wizard: every call but the state GET changes the service, so token first.
