@@ -1,6 +1,7 @@
 #include "app/service.hpp"
 
 #include <systemd/sd-daemon.h>
+#include <turbojpeg.h>
 
 #include <algorithm>
 #include <array>
@@ -8,7 +9,6 @@
 #include <csignal>
 #include <cstdlib>
 #include <limits>
-#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include "app/calib_session.hpp"
@@ -740,15 +740,28 @@ void Service::Impl::update_live_view(const Frame& frame, int64_t now) {
   } else {
     small = frame.gray;
   }
-  std::vector<uchar> buf;
-  if (!cv::imencode(".jpg", small, buf, {cv::IMWRITE_JPEG_QUALITY, lo.jpeg_quality})) return;
+  // libturbojpeg directly: cv::imencode's codec registry initialises GDAL, whose internal
+  // locks ThreadSanitizer reports as an inversion on the estimator thread.
+  if (!small.isContinuous()) small = small.clone();
+  tjhandle tj = tjInitCompress();
+  if (tj == nullptr) return;
+  unsigned char* jpeg = nullptr;
+  unsigned long jpeg_size = 0;  // NOLINT(google-runtime-int): libturbojpeg's type
+  const int rc = tjCompress2(tj, small.data, small.cols, 0, small.rows, TJPF_GRAY, &jpeg,
+                             &jpeg_size, TJSAMP_GRAY, lo.jpeg_quality, TJFLAG_FASTDCT);
+  tjDestroy(tj);
+  if (rc != 0 || jpeg == nullptr) {
+    tjFree(jpeg);
+    return;
+  }
   LiveFrame lf;
   lf.t_ns = frame.t_exposure_ns;
   lf.width = small.cols;
   lf.height = small.rows;
   lf.source_width = frame.gray.cols;
   lf.source_height = frame.gray.rows;
-  lf.jpeg.assign(buf.begin(), buf.end());
+  lf.jpeg.assign(reinterpret_cast<const char*>(jpeg), jpeg_size);
+  tjFree(jpeg);
   lf.features_available = feats.has_value();
   if (feats) {
     // Pixel centres map as (u + 0.5) · s − 0.5 (OpenCV convention on both images).

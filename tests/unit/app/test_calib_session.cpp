@@ -6,6 +6,7 @@
 #include <chrono>
 #include <deque>
 #include <mutex>
+#include <opencv2/core.hpp>
 #include <thread>
 
 #include "app/calib_session.hpp"
@@ -20,6 +21,12 @@ namespace vn::app {
 namespace {
 
 constexpr const char* kToken = "0123456789abcdef-test-token";
+
+// TBB's pool is invisible to ThreadSanitizer: render and detect serially.
+const bool kSerialOpenCv = [] {
+  cv::setNumThreads(0);
+  return true;
+}();
 
 // Simulated board views (the true camera is sim::CameraIntrinsics' default: fx = fy = 400).
 const calibration::testing::Session& views() {

@@ -3,11 +3,12 @@
 // estimator's tracked features on the very frame /api/v1/frame serves, and a wizard run on the
 // simulator's board ends with the calibration applied (cameraIntrinsicsLoaded true).
 #include <gtest/gtest.h>
+#include <turbojpeg.h>
 
 #include <chrono>
 #include <cstdlib>
 #include <filesystem>
-#include <opencv2/imgcodecs.hpp>
+#include <opencv2/core.hpp>
 #include <thread>
 
 #include "app/service.hpp"
@@ -22,6 +23,12 @@ namespace {
 
 using namespace std::chrono_literals;
 constexpr const char* kToken = "dashboard-service-test-token";
+
+// TBB's pool is invisible to ThreadSanitizer: render and detect serially.
+const bool kSerialOpenCv = [] {
+  cv::setNumThreads(0);
+  return true;
+}();
 
 // Polls `fn` until true; the bound only keeps a broken build from hanging (not a speed check).
 template <typename Fn>
@@ -124,11 +131,18 @@ TEST(DashboardService, LiveViewServesTheTrackedFeaturesOfTheServedFrame) {
   ASSERT_TRUE(r);
   ASSERT_EQ(r->status, 200) << r->body;
   EXPECT_EQ(r->get_header_value("X-Frame-T-Ns"), t);
-  const cv::Mat img = cv::imdecode(
-      cv::Mat(1, static_cast<int>(r->body.size()), CV_8U, r->body.data()), cv::IMREAD_GRAYSCALE);
-  ASSERT_FALSE(img.empty());
-  EXPECT_EQ(img.cols, 160);
-  EXPECT_EQ(img.rows, 120);
+  // Decoded with libturbojpeg (cv::imdecode initialises GDAL, whose own locks TSan flags).
+  tjhandle tj = tjInitDecompress();
+  ASSERT_NE(tj, nullptr);
+  int w = 0, h = 0, sub = 0, space = 0;
+  auto* bytes = reinterpret_cast<unsigned char*>(r->body.data());
+  const auto size = static_cast<unsigned long>(r->body.size());  // NOLINT(google-runtime-int)
+  ASSERT_EQ(tjDecompressHeader3(tj, bytes, size, &w, &h, &sub, &space), 0);
+  EXPECT_EQ(w, 160);
+  EXPECT_EQ(h, 120);
+  cv::Mat img(h, w, CV_8UC1);
+  ASSERT_EQ(tjDecompress2(tj, bytes, size, img.data, w, 0, h, TJPF_GRAY, 0), 0);
+  tjDestroy(tj);
   // Tracked features sit on texture: the image has contrast around them.
   cv::Scalar mean, stddev;
   cv::meanStdDev(img, mean, stddev);
