@@ -133,7 +133,13 @@ test('cards show the live values the API reports', async () => {
   assert.equal(await page.isHidden('#disconnected'), true);
   // Pre-arm rows are the gate's checks for optical_flow, in order.
   const rows = await page.$$eval('#prearm tr', (trs) => trs.map((t) => [t.dataset.id, t.dataset.severity]));
-  assert.deepEqual(rows, [['companion_active', 'ok'], ['flow_quality', 'ok'], ['rangefinder', 'ok']]);
+  assert.deepEqual(rows, [
+    ['companion_active', 'ok'],
+    ['flow_quality', 'ok'],
+    ['rangefinder', 'ok'],
+    ['imu', 'ok'],
+    ['fc_link', 'ok'],
+  ]);
   assert.equal(await textOf('#armable'), 'ARMABLE');
   // The fixture has no live view: the card shows the API's reason instead of a fake image.
   await until(() => document.getElementById('frame-msg').textContent === 'this service has no live camera view');
@@ -196,7 +202,7 @@ test('a confirmed switch changes the service mode and the page follows', async (
   assert.equal(await textOf('#mode-msg'), 'Switched to optical_flow_degraded');
   assert.equal((await fetchHealth()).mode, 'optical_flow_degraded');
   const rows = await page.$$eval('#prearm tr', (trs) => trs.map((t) => t.dataset.id));
-  assert.deepEqual(rows, ['companion_active', 'flow_quality', 'scale_source']);
+  assert.deepEqual(rows, ['companion_active', 'flow_quality', 'scale_source', 'imu', 'fc_link']);
   const params = await page.$$eval('#params tr', (trs) => trs.map((t) => t.children[0].textContent));
   assert.ok(params.includes('FLOW_TYPE') && !params.includes('RNGFND1_TYPE'), params.join());
   // back to optical_flow for the following tests

@@ -197,6 +197,11 @@ class ScriptedBackend final : public vn::app::ApiBackend {
     in.extrinsics_loaded = s.intrinsics;
     in.sync_offset_ms = s.sync_ms;
     in.feature_count = s.features;
+    // The fixture's FC link and IMU are always alive (the real service's are tested elsewhere).
+    in.last_imu_ns = now_ns - 5'000'000;
+    in.last_fc_heartbeat_ns = now_ns - 200'000'000;
+    in.last_fc_frame_ns = now_ns - 10'000'000;
+    in.fc_frame_gap_ns = 10'000'000;
 
     vn::health::HealthSnapshot h;
     h.optical_flow_supported = true;
