@@ -10,6 +10,7 @@
 
 #include <chrono>
 #include <filesystem>
+#include <opencv2/core/utility.hpp>
 #include <string>
 #include <thread>
 #include <vector>
@@ -27,6 +28,11 @@ extern char** environ;  // NOLINT(readability-redundant-declaration)
 
 namespace vn::vio_engine {
 namespace {
+
+const bool kSerialOpenCv = [] {
+  cv::setNumThreads(0);  // OpenCV's thread pool is invisible to TSan; render serially
+  return true;
+}();
 
 namespace fs = std::filesystem;
 using namespace std::chrono_literals;
