@@ -1,5 +1,3 @@
-# The live view encodes its JPEGs with libturbojpeg (as capture decodes MJPEG).
-pkg_check_modules(TURBOJPEG REQUIRED IMPORTED_TARGET libturbojpeg)
 vn_module(app
   SOURCES
     sim_run.cpp
@@ -17,4 +15,4 @@ vn_module(app
     sim_service.cpp
     calib_session.cpp
   DEPS vn_core vn_shim vn_capture vn_capture_sim vn_estimators vn_vio_estimator vn_sim vn_health vn_httplib
-       vn_mavlink vn_imu vn_rangefinder vn_scale vn_autodetect vn_calibration vn_calibration_testing opencv_imgproc PkgConfig::TURBOJPEG PkgConfig::SYSTEMD nlohmann_json::nlohmann_json Threads::Threads)
+       vn_mavlink vn_imu vn_rangefinder vn_scale vn_autodetect vn_calibration vn_calibration_testing opencv_imgproc PkgConfig::SYSTEMD nlohmann_json::nlohmann_json Threads::Threads)

@@ -1,7 +1,6 @@
 #include "app/service.hpp"
 
 #include <systemd/sd-daemon.h>
-#include <turbojpeg.h>
 
 #include <algorithm>
 #include <array>
@@ -21,6 +20,7 @@
 #include "autodetect/detect.hpp"
 #include "calibration/camchain.hpp"
 #include "calibration/runner.hpp"
+#include "capture/convert.hpp"
 #include "core/fs.hpp"
 #include "estimators/null_estimator.hpp"
 #include "estimators/registry.hpp"
@@ -796,28 +796,15 @@ void Service::Impl::update_live_view(const Frame& frame, int64_t now) {
   } else {
     small = frame.gray;
   }
-  // libturbojpeg directly: cv::imencode's codec registry initialises GDAL, whose internal
-  // locks ThreadSanitizer reports as an inversion on the estimator thread.
-  if (!small.isContinuous()) small = small.clone();
-  tjhandle tj = tjInitCompress();
-  if (tj == nullptr) return;
-  unsigned char* jpeg = nullptr;
-  unsigned long jpeg_size = 0;  // NOLINT(google-runtime-int): libturbojpeg's type
-  const int rc = tjCompress2(tj, small.data, small.cols, 0, small.rows, TJPF_GRAY, &jpeg,
-                             &jpeg_size, TJSAMP_GRAY, lo.jpeg_quality, TJFLAG_FASTDCT);
-  tjDestroy(tj);
-  if (rc != 0 || jpeg == nullptr) {
-    tjFree(jpeg);
-    return;
-  }
+  auto jpeg = capture::encode_gray_jpeg(small, lo.jpeg_quality);
+  if (!jpeg) return;
   LiveFrame lf;
   lf.t_ns = frame.t_exposure_ns;
   lf.width = small.cols;
   lf.height = small.rows;
   lf.source_width = frame.gray.cols;
   lf.source_height = frame.gray.rows;
-  lf.jpeg.assign(reinterpret_cast<const char*>(jpeg), jpeg_size);
-  tjFree(jpeg);
+  lf.jpeg = std::move(*jpeg);
   lf.features_available = feats.has_value();
   if (feats) {
     // Pixel centres map as (u + 0.5) · s − 0.5 (OpenCV convention on both images).

@@ -89,7 +89,7 @@ using SourcesFactory = std::function<Result<ServiceSources>(const Config&)>;
 /// The dashboard's live camera view (GET /api/v1/frame, /features).
 struct LiveViewOptions {
   int max_width_px{320};                 ///< frames are downscaled to at most this width
-  int jpeg_quality{70};                  ///< cv::imencode JPEG quality 0–100
+  int jpeg_quality{70};                  ///< JPEG quality 1–100
   int64_t period_ns{200 * kNsPerMs};     ///< at most one encode per period (≤ 5 Hz)
   int64_t idle_after_ns{3 * kNsPerSec};  ///< no request for this long: stop encoding
   std::size_t kept{8};                   ///< recent frames kept for ?t_ns= lookups

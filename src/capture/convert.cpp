@@ -105,4 +105,24 @@ Result<cv::Mat> JpegGrayDecoder::decode(std::span<const uint8_t> jpeg, int expec
   return out;
 }
 
+Result<std::string> encode_gray_jpeg(const cv::Mat& gray, int quality) {
+  if (gray.empty() || gray.type() != CV_8UC1) {
+    return fail(ErrorCode::kInvalidArgument, "jpeg encode: need a non-empty CV_8UC1 image");
+  }
+  tjhandle tj = tjInitCompress();
+  if (tj == nullptr) return fail(ErrorCode::kInternal, "jpeg encode: no TurboJPEG compressor");
+  unsigned char* jpeg = nullptr;
+  unsigned long jpeg_size = 0;  // NOLINT(google-runtime-int): libturbojpeg's type
+  const int rc = tjCompress2(tj, gray.data, gray.cols, static_cast<int>(gray.step), gray.rows,
+                             TJPF_GRAY, &jpeg, &jpeg_size, TJSAMP_GRAY, quality, TJFLAG_FASTDCT);
+  tjDestroy(tj);
+  if (rc != 0 || jpeg == nullptr) {
+    tjFree(jpeg);
+    return fail(ErrorCode::kInternal, "jpeg encode failed");
+  }
+  std::string out(reinterpret_cast<const char*>(jpeg), jpeg_size);
+  tjFree(jpeg);
+  return out;
+}
+
 }  // namespace vn::capture

@@ -7,6 +7,7 @@
 #include <memory>
 #include <opencv2/core/mat.hpp>
 #include <span>
+#include <string>
 
 #include "core/result.hpp"
 
@@ -38,5 +39,10 @@ class JpegGrayDecoder {
  private:
   void* handle_{nullptr};  // tjhandle
 };
+
+/// Encodes an 8-bit gray image (CV_8UC1, any stride) as a grayscale JPEG of `quality` 1–100
+/// (libjpeg-turbo, fast DCT). The dashboard's live view uses it; cv::imencode is avoided because
+/// its codec registry initialises GDAL, whose internal locks ThreadSanitizer reports.
+Result<std::string> encode_gray_jpeg(const cv::Mat& gray, int quality);
 
 }  // namespace vn::capture

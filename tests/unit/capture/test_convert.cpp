@@ -113,6 +113,21 @@ TEST(Convert, MjpegGrayDecodeWithinJpegLossOfTheSource) {
   EXPECT_LE(max_abs_diff(*out, src), 2);
 }
 
+TEST(Convert, GrayJpegEncodeOfAStridedViewDecodesBackWithinJpegLoss) {
+  const cv::Mat big = smooth(200, 150);
+  const cv::Mat view = big(cv::Rect(20, 10, 160, 120));  // not continuous: the stride is honoured
+  auto jpeg = encode_gray_jpeg(view, 100);
+  ASSERT_TRUE(jpeg) << jpeg.error().describe();
+  JpegGrayDecoder dec;
+  auto out = dec.decode(
+      std::span<const uint8_t>(reinterpret_cast<const uint8_t*>(jpeg->data()), jpeg->size()), 160,
+      120);
+  ASSERT_TRUE(out) << out.error().describe();
+  EXPECT_LE(max_abs_diff(*out, view), 3);  // fast DCT at quality 100
+  EXPECT_FALSE(encode_gray_jpeg(cv::Mat(), 70));
+  EXPECT_FALSE(encode_gray_jpeg(cv::Mat(8, 8, CV_8UC3), 70));
+}
+
 TEST(Convert, MjpegColour422DecodesToExactlyTheLumaPlane) {
   // UVC cameras send YCbCr 4:2:2. Decoding to gray must give the JPEG's Y plane, bit for bit,
   // which TurboJPEG's planar decode exposes independently.
