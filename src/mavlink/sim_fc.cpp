@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <tuple>
+#include <utility>
 
 #include "mavlink/clock_align.hpp"
 #include "mavlink/frames.hpp"
@@ -23,6 +25,15 @@ T sat(double v) {
   return static_cast<T>(std::clamp(std::round(v),
                                    static_cast<double>(std::numeric_limits<T>::min()),
                                    static_cast<double>(std::numeric_limits<T>::max())));
+}
+
+// Latitude/longitude [degE7] of a position north/east of home [m] (flat earth about home).
+std::pair<int32_t, int32_t> lat_lon_degE7(const Vec3& p_ned_m, int32_t home_lat_degE7,
+                                          int32_t home_lon_degE7) {
+  const double lat0 = home_lat_degE7 * 1e-7 * M_PI / 180.0;
+  return {home_lat_degE7 + sat<int32_t>(p_ned_m.x() / kEarthRadiusM * 180.0 / M_PI * 1e7),
+          home_lon_degE7 +
+              sat<int32_t>(p_ned_m.y() / (kEarthRadiusM * std::cos(lat0)) * 180.0 / M_PI * 1e7)};
 }
 
 }  // namespace
@@ -123,13 +134,10 @@ void SimFc::step(int64_t now_ns) {
     // LOCAL_FRD from the simulator's world is treated as NED for the geodetic fields.
     const Vec3& p = pose.position_frd_m;
     const Vec3& v = pose.velocity_frd_m_s;
-    const double lat0 = options_.home_lat_degE7 * 1e-7 * M_PI / 180.0;
     GlobalPositionInt g;
     g.time_boot_ms = boot_ms;
-    g.lat_degE7 =
-        options_.home_lat_degE7 + sat<int32_t>(p.x() / kEarthRadiusM * 180.0 / M_PI * 1e7);
-    g.lon_degE7 = options_.home_lon_degE7 +
-                  sat<int32_t>(p.y() / (kEarthRadiusM * std::cos(lat0)) * 180.0 / M_PI * 1e7);
+    std::tie(g.lat_degE7, g.lon_degE7) =
+        lat_lon_degE7(p, options_.home_lat_degE7, options_.home_lon_degE7);
     g.relative_alt_mm = sat<int32_t>(-p.z() * 1000.0);
     g.alt_mm = options_.home_alt_mm + g.relative_alt_mm;
     g.vx_cm_s = sat<int16_t>(v.x() * 100.0);
@@ -179,7 +187,6 @@ void SimFc::step(int64_t now_ns) {
     // position as lat/lon/alt about home.
     const Vec3& p = pose.position_frd_m;
     const Vec3& v = pose.velocity_frd_m_s;
-    const double lat0 = options_.home_lat_degE7 * 1e-7 * M_PI / 180.0;
     const Vec3 rate = d * truth->gyro_body_rad_s;
     const Vec3 acc = d * truth->accel_body_m_s2;
     SimState ss;
@@ -197,10 +204,8 @@ void SimFc::step(int64_t now_ns) {
     ss.xgyro_rad_s = static_cast<float>(rate.x());
     ss.ygyro_rad_s = static_cast<float>(rate.y());
     ss.zgyro_rad_s = static_cast<float>(rate.z());
-    ss.lat_int_degE7 =
-        options_.home_lat_degE7 + sat<int32_t>(p.x() / kEarthRadiusM * 180.0 / M_PI * 1e7);
-    ss.lon_int_degE7 = options_.home_lon_degE7 +
-                       sat<int32_t>(p.y() / (kEarthRadiusM * std::cos(lat0)) * 180.0 / M_PI * 1e7);
+    std::tie(ss.lat_int_degE7, ss.lon_int_degE7) =
+        lat_lon_degE7(p, options_.home_lat_degE7, options_.home_lon_degE7);
     ss.lat_deg = static_cast<float>(ss.lat_int_degE7 * 1e-7);
     ss.lon_deg = static_cast<float>(ss.lon_int_degE7 * 1e-7);
     ss.alt_m = static_cast<float>(options_.home_alt_mm / 1000.0 - p.z());
@@ -216,7 +221,6 @@ void SimFc::step(int64_t now_ns) {
     // mm, NED velocity cm/s.
     const Vec3& p = pose.position_frd_m;
     const Vec3& v = pose.velocity_frd_m_s;
-    const double lat0 = options_.home_lat_degE7 * 1e-7 * M_PI / 180.0;
     const Vec3 rate = d * truth->gyro_body_rad_s;
     HilStateQuaternion hs;
     hs.time_usec = static_cast<uint64_t>(fc_time_ns(now_ns) / 1000);
@@ -226,10 +230,8 @@ void SimFc::step(int64_t now_ns) {
     hs.rollspeed_rad_s = static_cast<float>(rate.x());
     hs.pitchspeed_rad_s = static_cast<float>(rate.y());
     hs.yawspeed_rad_s = static_cast<float>(rate.z());
-    hs.lat_degE7 =
-        options_.home_lat_degE7 + sat<int32_t>(p.x() / kEarthRadiusM * 180.0 / M_PI * 1e7);
-    hs.lon_degE7 = options_.home_lon_degE7 +
-                   sat<int32_t>(p.y() / (kEarthRadiusM * std::cos(lat0)) * 180.0 / M_PI * 1e7);
+    std::tie(hs.lat_degE7, hs.lon_degE7) =
+        lat_lon_degE7(p, options_.home_lat_degE7, options_.home_lon_degE7);
     hs.alt_mm = sat<int32_t>(options_.home_alt_mm - p.z() * 1000.0);
     hs.vx_cm_s = sat<int16_t>(v.x() * 100.0);
     hs.vy_cm_s = sat<int16_t>(v.y() * 100.0);
