@@ -343,6 +343,25 @@ struct Rig {
     return d;
   }
 
+  /// Prints the `fault`'s detection figures and checks that both the pre-arm report and the
+  /// heartbeat said so, each within limit_s.
+  static ::testing::AssertionResult reported_within(const Detection& d, const char* fault,
+                                                    double limit_s) {
+    std::printf(
+        "[figure] %s: pre-arm blocked after %.2f s (%s), heartbeat left ACTIVE after %.2f s\n",
+        fault, d.prearm_s, d.detail.c_str(), d.heartbeat_s);
+    if (d.prearm_s < 0) return ::testing::AssertionFailure() << fault << ": pre-arm never blocked";
+    if (d.heartbeat_s < 0) {
+      return ::testing::AssertionFailure() << fault << ": heartbeat stayed ACTIVE";
+    }
+    if (!(d.prearm_s < limit_s) || !(d.heartbeat_s < limit_s)) {
+      return ::testing::AssertionFailure()
+             << fault << ": reported after " << d.prearm_s << " s (pre-arm) / " << d.heartbeat_s
+             << " s (heartbeat), limit " << limit_s << " s";
+    }
+    return ::testing::AssertionSuccess();
+  }
+
   /// Everything the FC got in [t0, t1]: no OPTICAL_FLOW or DISTANCE_SENSOR older on arrival than
   /// `max_age_ns` (ArduPilot stamps are our monotonic clock), flow stamps strictly increasing.
   struct Audit {

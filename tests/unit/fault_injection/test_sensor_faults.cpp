@@ -28,14 +28,8 @@ TEST(SensorFaults, CameraStallThenUnplugAndReplug) {
   const int64_t t_stall = rig.clock.now_ns();
   rig.faults.camera = C::kStall;
   auto d = rig.detect(t_stall, "companion_active", "no camera frame");
-  std::printf(
-      "[figure] camera stall: pre-arm blocked after %.2f s (%s), heartbeat left ACTIVE after %.2f "
-      "s\n",
-      d.prearm_s, d.detail.c_str(), d.heartbeat_s);
-  ASSERT_GE(d.prearm_s, 0) << "pre-arm never named the stalled camera";
-  ASSERT_GE(d.heartbeat_s, 0) << "heartbeat stayed ACTIVE with no frames";
-  EXPECT_LT(d.prearm_s, 1.5);
-  EXPECT_LT(d.heartbeat_s, 1.5);
+  ASSERT_TRUE(Rig::reported_within(d, "camera stall", 1.5))
+      << "pre-arm never named the stalled camera";
   std::this_thread::sleep_for(1s);
   EXPECT_EQ(rig.flows_since(t_stall + 300 * kNsPerMs), 0) << "flow sent with no camera frames";
   h = get_health(rig.port);
@@ -49,14 +43,8 @@ TEST(SensorFaults, CameraStallThenUnplugAndReplug) {
   const int64_t t_unplug = rig.clock.now_ns();
   rig.faults.camera = C::kUnplugged;
   d = rig.detect(t_unplug, "companion_active", "unplugged");
-  std::printf(
-      "[figure] camera unplug: pre-arm blocked after %.2f s (%s), heartbeat left ACTIVE after %.2f "
-      "s\n",
-      d.prearm_s, d.detail.c_str(), d.heartbeat_s);
-  ASSERT_GE(d.prearm_s, 0) << "pre-arm never named the camera error";
-  ASSERT_GE(d.heartbeat_s, 0);
-  EXPECT_LT(d.prearm_s, 1.5);
-  EXPECT_LT(d.heartbeat_s, 1.5);
+  ASSERT_TRUE(Rig::reported_within(d, "camera unplug", 1.5))
+      << "pre-arm never named the camera error";
   std::this_thread::sleep_for(1500ms);
   EXPECT_EQ(rig.faults.camera_errors.load(), 1);
   EXPECT_GE(rig.faults.camera_open_refusals.load(), 2) << "the service stopped trying to reopen";
@@ -101,14 +89,8 @@ TEST(SensorFaults, FrameStampsBackwardsDuplicatedOrFallenBehind) {
   rig.faults.camera_shift_ns = -1 * kNsPerSec;
   rig.faults.camera = C::kShifted;
   const auto d = rig.detect(t_shift, "companion_active", "");
-  std::printf(
-      "[figure] stamps 1 s behind: pre-arm blocked after %.2f s (%s), heartbeat left ACTIVE after "
-      "%.2f s\n",
-      d.prearm_s, d.detail.c_str(), d.heartbeat_s);
-  EXPECT_GE(d.prearm_s, 0) << "pre-arm says active while every output is stale";
-  EXPECT_GE(d.heartbeat_s, 0) << "heartbeat ACTIVE while nothing reaches the FC";
-  EXPECT_LT(d.prearm_s, 1.5);
-  EXPECT_LT(d.heartbeat_s, 1.5);
+  EXPECT_TRUE(Rig::reported_within(d, "stamps 1 s behind", 1.5))
+      << "pre-arm says active while every output is stale";
   std::this_thread::sleep_for(2s);
   EXPECT_EQ(rig.flows_since(t_shift + 200 * kNsPerMs), 0) << "stale flow reached the FC";
   EXPECT_GT(rig.service->pipeline_stats().refused_stale, 0u);
@@ -181,14 +163,8 @@ TEST(SensorFaults, RangefinderOutOfRangeThenNoisy) {
   const int64_t t_oor = rig.clock.now_ns();
   rig.faults.range_override_m = 20.0;
   const auto d = rig.detect(t_oor, "rangefinder", "");
-  std::printf(
-      "[figure] rangefinder out of range: pre-arm blocked after %.2f s (%s), heartbeat left ACTIVE "
-      "after %.2f s\n",
-      d.prearm_s, d.detail.c_str(), d.heartbeat_s);
-  ASSERT_GE(d.prearm_s, 0) << "pre-arm never blocked on an out-of-range rangefinder";
-  ASSERT_GE(d.heartbeat_s, 0) << "heartbeat stayed ACTIVE with no valid range";
-  EXPECT_LT(d.prearm_s, 1.5);
-  EXPECT_LT(d.heartbeat_s, 1.5);
+  ASSERT_TRUE(Rig::reported_within(d, "rangefinder out of range", 1.5))
+      << "pre-arm never blocked on an out-of-range rangefinder";
   std::this_thread::sleep_for(1500ms);
   const int64_t t_oor1 = rig.clock.now_ns();
   for (const auto& r : rig.fc().received()) {
