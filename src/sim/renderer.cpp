@@ -10,6 +10,75 @@
 
 namespace vn::sim {
 
+namespace {
+
+// One mip texture as local level views plus its texel coordinates of the camera centre.
+struct LayerView {
+  static constexpr int kMaxLevels = 24;
+  std::array<MipTexture::Level, kMaxLevels> levels{};
+  int max_level{0};
+  float s0{0.0f}, t0{0.0f}, inv_s{0.0f}, inv_t{0.0f}, lod_off{0.0f};
+
+  LayerView() = default;
+  // c_s, c_t: the camera centre's coordinates [m] along the surface's texture axes.
+  LayerView(const MipTexture& tex, double c_s, double c_t) {
+    // Wrapped to the tile in double so that the float per-pixel offsets stay small and precise.
+    auto wrapped = [](double coord, int size) {
+      return static_cast<float>(coord - std::floor(coord / size) * size);
+    };
+    max_level = std::min(tex.max_level(), kMaxLevels - 1);
+    for (int l = 0; l <= max_level; ++l) {
+      levels[static_cast<size_t>(l)] = tex.levels()[static_cast<size_t>(l)];
+    }
+    s0 = wrapped(c_s / tex.m_per_texel_x(), tex.width());
+    t0 = wrapped(c_t / tex.m_per_texel_y(), tex.height());
+    inv_s = static_cast<float>(1.0 / tex.m_per_texel_x());
+    inv_t = static_cast<float>(1.0 / tex.m_per_texel_y());
+    lod_off =
+        fast_log2(static_cast<float>(1.0 / std::sqrt(tex.m_per_texel_x() * tex.m_per_texel_y())));
+  }
+
+  // Trilinear sample at offsets (os, ot) [m] from the camera centre, at mip level lod.
+  [[nodiscard]] float sample(float os, float ot, float lod) const {
+    return MipTexture::sample_levels(levels.data(), max_level, s0 + os * inv_s, t0 + ot * inv_t,
+                                     lod);
+  }
+};
+
+// One surface's texture (the ground, or a box face): coarse layer blended with the faded fine one.
+struct SurfaceView {
+  LayerView coarse;
+  LayerView detail;
+  bool use_detail{false};
+  float wd{0.0f};
+  int axis_s{0};
+  int axis_t{1};
+
+  SurfaceView(const GroundTexture& g, std::array<int, 2> axes, const Vec3& c)
+      : coarse(g.coarse, c[axes[0]], c[axes[1]]),
+        use_detail(g.detail_weight > 0.0f && g.detail.level_count() > 0),
+        wd(g.detail_weight),
+        axis_s(axes[0]),
+        axis_t(axes[1]) {
+    if (use_detail) detail = LayerView(g.detail, c[axis_s], c[axis_t]);
+  }
+
+  // Intensity at offsets (os, ot) [m] from the camera centre's projection on this surface, for a
+  // pixel footprint of 2^log_fp m.
+  [[nodiscard]] float shade(float os, float ot, float log_fp) const {
+    float value = coarse.sample(os, ot, log_fp + coarse.lod_off);
+    if (use_detail) {
+      const float dlod = log_fp + detail.lod_off;
+      const float fade =
+          std::clamp((kDetailFadeEnd - dlod) / (kDetailFadeEnd - kDetailFadeStart), 0.0f, 1.0f);
+      if (fade > 0.0f) value += wd * fade * (detail.sample(os, ot, dlod) - value);
+    }
+    return value;
+  }
+};
+
+}  // namespace
+
 Renderer::Renderer(const CameraModel& camera, std::shared_ptr<const GroundTexture> texture,
                    int sky_gray)
     : k_(camera.intrinsics()),
@@ -63,31 +132,8 @@ void Renderer::render_add(const Iso3& T_world_cam, float weight, cv::Mat& acc) c
     acc += cv::Scalar(static_cast<double>(sky));
     return;
   }
-  const MipTexture& coarse = texture_->coarse;
-  const MipTexture& detail = texture_->detail;
-  const float wd = texture_->detail_weight;
-  const bool use_detail = wd > 0.0f && detail.level_count() > 0;
-
-  // Texel coordinates of the camera centre, wrapped to the tile in double so that the float
-  // per-pixel offsets stay small and precise.
-  auto wrapped = [](double coord, int size) {
-    return static_cast<float>(coord - std::floor(coord / size) * size);
-  };
-  const float cs = wrapped(c.x() / coarse.m_per_texel_x(), coarse.width());
-  const float ct = wrapped(c.y() / coarse.m_per_texel_y(), coarse.height());
-  const auto cinv_x = static_cast<float>(1.0 / coarse.m_per_texel_x());
-  const auto cinv_y = static_cast<float>(1.0 / coarse.m_per_texel_y());
-  const float clod_off = fast_log2(
-      static_cast<float>(1.0 / std::sqrt(coarse.m_per_texel_x() * coarse.m_per_texel_y())));
-  float ds = 0.0f, dt = 0.0f, dinv_x = 0.0f, dinv_y = 0.0f, dlod_off = 0.0f;
-  if (use_detail) {
-    ds = wrapped(c.x() / detail.m_per_texel_x(), detail.width());
-    dt = wrapped(c.y() / detail.m_per_texel_y(), detail.height());
-    dinv_x = static_cast<float>(1.0 / detail.m_per_texel_x());
-    dinv_y = static_cast<float>(1.0 / detail.m_per_texel_y());
-    dlod_off = fast_log2(
-        static_cast<float>(1.0 / std::sqrt(detail.m_per_texel_x() * detail.m_per_texel_y())));
-  }
+  // Built once per render; each row worker takes a local copy.
+  const SurfaceView ground(*texture_, {0, 1}, c);
   const auto r00 = static_cast<float>(r(0, 0)), r01 = static_cast<float>(r(0, 1)),
              r02 = static_cast<float>(r(0, 2));
   const auto r10 = static_cast<float>(r(1, 0)), r11 = static_cast<float>(r(1, 1)),
@@ -98,17 +144,8 @@ void Renderer::render_add(const Iso3& T_world_cam, float weight, cv::Mat& acc) c
   const int w = k_.width;
 
   cv::parallel_for_(cv::Range(0, k_.height), [&](const cv::Range& rows) {
-    // Local copies of the level views: the float output writes cannot alias them.
-    constexpr int kMaxLevels = 24;
-    std::array<MipTexture::Level, kMaxLevels> cl{};
-    std::array<MipTexture::Level, kMaxLevels> dl{};
-    const int cmax = std::min(coarse.max_level(), kMaxLevels - 1);
-    const int dmax = use_detail ? std::min(detail.max_level(), kMaxLevels - 1) : 0;
-    for (int l = 0; l <= cmax; ++l)
-      cl[static_cast<size_t>(l)] = coarse.levels()[static_cast<size_t>(l)];
-    for (int l = 0; use_detail && l <= dmax; ++l) {
-      dl[static_cast<size_t>(l)] = detail.levels()[static_cast<size_t>(l)];
-    }
+    // A local copy of the level views: the float output writes cannot alias it.
+    const SurfaceView view = ground;
     for (int v = rows.start; v < rows.end; ++v) {
       auto* dst = acc.ptr<float>(v);
       const size_t base = static_cast<size_t>(v) * static_cast<size_t>(w);
@@ -128,96 +165,12 @@ void Renderer::render_add(const Iso3& T_world_cam, float weight, cv::Mat& acc) c
         const float gy = lambda * dy;
         // Footprint: geometric mean of the two axes, range·angle and range·angle/cos.
         const float footprint_m = lambda * ang[u] * std::sqrt(inv_cos);
-        const float log_fp = fast_log2(footprint_m);
-        float value = MipTexture::sample_levels(cl.data(), cmax, cs + gx * cinv_x, ct + gy * cinv_y,
-                                                log_fp + clod_off);
-        if (use_detail) {
-          const float dlod = log_fp + dlod_off;
-          const float fade =
-              std::clamp((kDetailFadeEnd - dlod) / (kDetailFadeEnd - kDetailFadeStart), 0.0f, 1.0f);
-          if (fade > 0.0f) {
-            const float w_eff = wd * fade;
-            value += w_eff * (MipTexture::sample_levels(dl.data(), dmax, ds + gx * dinv_x,
-                                                        dt + gy * dinv_y, dlod) -
-                              value);
-          }
-        }
+        const float value = view.shade(gx, gy, fast_log2(footprint_m));
         dst[u] += weight * value;
       }
     }
   });
 }
-
-namespace {
-
-// One face's textures as local level views plus its texel coordinates of the camera centre.
-struct FaceView {
-  static constexpr int kMaxLevels = 24;
-  std::array<MipTexture::Level, kMaxLevels> cl{};
-  std::array<MipTexture::Level, kMaxLevels> dl{};
-  int cmax{0};
-  int dmax{0};
-  bool use_detail{false};
-  float wd{0.0f};
-  float cs{0.0f}, ct{0.0f}, cinv_s{0.0f}, cinv_t{0.0f}, clod_off{0.0f};
-  float ds{0.0f}, dt{0.0f}, dinv_s{0.0f}, dinv_t{0.0f}, dlod_off{0.0f};
-  int axis_s{0};
-  int axis_t{1};
-
-  FaceView(const GroundTexture& g, std::array<int, 2> axes, const Vec3& c) {
-    const MipTexture& coarse = g.coarse;
-    const MipTexture& detail = g.detail;
-    wd = g.detail_weight;
-    use_detail = wd > 0.0f && detail.level_count() > 0;
-    axis_s = axes[0];
-    axis_t = axes[1];
-    auto wrapped = [](double coord, int size) {
-      return static_cast<float>(coord - std::floor(coord / size) * size);
-    };
-    cmax = std::min(coarse.max_level(), kMaxLevels - 1);
-    for (int l = 0; l <= cmax; ++l) {
-      cl[static_cast<size_t>(l)] = coarse.levels()[static_cast<size_t>(l)];
-    }
-    cs = wrapped(c[axis_s] / coarse.m_per_texel_x(), coarse.width());
-    ct = wrapped(c[axis_t] / coarse.m_per_texel_y(), coarse.height());
-    cinv_s = static_cast<float>(1.0 / coarse.m_per_texel_x());
-    cinv_t = static_cast<float>(1.0 / coarse.m_per_texel_y());
-    clod_off = fast_log2(
-        static_cast<float>(1.0 / std::sqrt(coarse.m_per_texel_x() * coarse.m_per_texel_y())));
-    if (use_detail) {
-      dmax = std::min(detail.max_level(), kMaxLevels - 1);
-      for (int l = 0; l <= dmax; ++l) {
-        dl[static_cast<size_t>(l)] = detail.levels()[static_cast<size_t>(l)];
-      }
-      ds = wrapped(c[axis_s] / detail.m_per_texel_x(), detail.width());
-      dt = wrapped(c[axis_t] / detail.m_per_texel_y(), detail.height());
-      dinv_s = static_cast<float>(1.0 / detail.m_per_texel_x());
-      dinv_t = static_cast<float>(1.0 / detail.m_per_texel_y());
-      dlod_off = fast_log2(
-          static_cast<float>(1.0 / std::sqrt(detail.m_per_texel_x() * detail.m_per_texel_y())));
-    }
-  }
-
-  // Intensity at offsets (os, ot) [m] from the camera centre's projection on this face.
-  [[nodiscard]] float shade(float os, float ot, float log_fp) const {
-    float value = MipTexture::sample_levels(cl.data(), cmax, cs + os * cinv_s, ct + ot * cinv_t,
-                                            log_fp + clod_off);
-    if (use_detail) {
-      const float dlod = log_fp + dlod_off;
-      const float fade =
-          std::clamp((kDetailFadeEnd - dlod) / (kDetailFadeEnd - kDetailFadeStart), 0.0f, 1.0f);
-      if (fade > 0.0f) {
-        value +=
-            wd * fade *
-            (MipTexture::sample_levels(dl.data(), dmax, ds + os * dinv_s, dt + ot * dinv_t, dlod) -
-             value);
-      }
-    }
-    return value;
-  }
-};
-
-}  // namespace
 
 void Renderer::render_box(const Iso3& T_world_cam, float weight, cv::Mat& acc) const {
   const Scene& scene = *scene_;
@@ -233,7 +186,7 @@ void Renderer::render_box(const Iso3& T_world_cam, float weight, cv::Mat& acc) c
     }
   }
   // Face views are ~3 KiB each; built once per render, shared read-only by the row workers.
-  std::vector<FaceView> faces;
+  std::vector<SurfaceView> faces;
   faces.reserve(6);
   for (int f = 0; f < 6; ++f) {
     const auto face = static_cast<Face>(f);
@@ -285,7 +238,7 @@ void Renderer::render_box(const Iso3& T_world_cam, float weight, cv::Mat& acc) c
           dst[u] += sky;
           continue;
         }
-        const FaceView& fv = faces[static_cast<size_t>(face)];
+        const SurfaceView& fv = faces[static_cast<size_t>(face)];
         const float cos_inc = std::abs(d[static_cast<size_t>(face / 2)]);
         // Footprint as on the ground: geometric mean of range·angle and range·angle/cos.
         const float footprint_m = best * ang[u] / std::sqrt(cos_inc);
