@@ -166,17 +166,14 @@ using PvaFn = std::function<Pva(double)>;
 
 class PlannedTrajectory final : public Trajectory {
  public:
-  PlannedTrajectory(PvaFn pva, YawFn yaw, double end_s)
-      : pva_(std::move(pva)), yaw_(std::move(yaw)), end_s_(end_s) {}
+  PlannedTrajectory(PvaFn pva, YawFn yaw) : pva_(std::move(pva)), yaw_(std::move(yaw)) {}
   [[nodiscard]] Pva pva(double t) const override { return pva_(t); }
   [[nodiscard]] Mat3 rotation(double t) const override { return tilt_attitude(pva_(t).a, yaw_(t)); }
   [[nodiscard]] double span_s() const override { return std::numeric_limits<double>::infinity(); }
-  [[nodiscard]] double end_s() const { return end_s_; }
 
  private:
   PvaFn pva_;
   YawFn yaw_;
-  double end_s_;
 };
 
 struct Plan {
@@ -282,7 +279,7 @@ Result<std::shared_ptr<const Trajectory>> make_builtin_trajectory(const std::str
     const Plan plan =
         name == "hover_square" ? hover_square_plan(params) : corridor_run_plan(params);
     return std::shared_ptr<const Trajectory>(
-        std::make_shared<PlannedTrajectory>(plan.pva, plan.yaw, plan.end_s));
+        std::make_shared<PlannedTrajectory>(plan.pva, plan.yaw));
   }
   if (name == "hover") {
     // Slow drift of ~0.05 m/s around the spot, small yaw wander.
