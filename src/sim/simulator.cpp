@@ -14,12 +14,6 @@ constexpr uint64_t kStreamImu = 1;
 constexpr uint64_t kStreamRange = 2;
 constexpr uint64_t kStreamImage = 1000;
 
-bool is_builtin(const std::string& name) {
-  return name == "hover" || name == "straight" || name == "figure8" || name == "yaw_spin" ||
-         name == "aggressive" || name == "hover_square" || name == "corridor_run" ||
-         name == "survey";
-}
-
 Status range_check(const char* field, double value, double lo, double hi, const char* unit) {
   if (!(std::isfinite(value) && value >= lo && value <= hi)) {
     return fail(ErrorCode::kOutOfRange, "{}: must be in [{}, {}] {}, got {}", field, lo, hi, unit,
@@ -31,14 +25,7 @@ Status range_check(const char* field, double value, double lo, double hi, const 
 }  // namespace
 
 Status validate(const SimOptions& o) {
-  if (!is_builtin(o.trajectory) &&
-      !(o.trajectory.rfind("file:", 0) == 0 && o.trajectory.size() > 5)) {
-    return fail(
-        ErrorCode::kInvalidArgument,
-        "trajectory: unknown '{}' "
-        "(hover|straight|figure8|survey|yaw_spin|aggressive|hover_square|corridor_run|file:<path>)",
-        o.trajectory);
-  }
+  if (auto s = validate_trajectory_name(o.trajectory); !s) return s;
   if (auto s = range_check("duration_s", o.duration_s, 0.001, 86400.0, "s"); !s) return s;
   if (auto s = range_check("height_m", o.height_m, 0.3, 10.0, "m"); !s) return s;
   if (auto s = range_check("speed_m_s", o.speed_m_s, 0.0, 5.0, "m/s"); !s) return s;

@@ -1,5 +1,7 @@
 #include "sim/trajectory.hpp"
 
+#include <fmt/ranges.h>
+
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -7,6 +9,7 @@
 #include <limits>
 #include <numbers>
 #include <sstream>
+#include <string_view>
 #include <utility>
 
 #include "sim/rng.hpp"
@@ -262,7 +265,26 @@ Plan corridor_run_plan(const TrajectoryParams& p) {
   return {pva, yaw, 3.0 + duration + 2.0};
 }
 
+// The names make_builtin_trajectory accepts, in the order its error lists them.
+constexpr std::array<std::string_view, 8> kBuiltinNames{"hover",        "straight",    "figure8",
+                                                        "survey",       "yaw_spin",    "aggressive",
+                                                        "hover_square", "corridor_run"};
+
+tl::unexpected<Error> unknown_trajectory(const std::string& name) {
+  return fail(ErrorCode::kInvalidArgument, "trajectory: unknown '{}' ({}|file:<path>)", name,
+              fmt::join(kBuiltinNames, "|"));
+}
+
+bool is_builtin_trajectory(const std::string& name) {
+  return std::find(kBuiltinNames.begin(), kBuiltinNames.end(), name) != kBuiltinNames.end();
+}
+
 }  // namespace
+
+Status validate_trajectory_name(const std::string& name) {
+  if (is_builtin_trajectory(name) || (name.rfind("file:", 0) == 0 && name.size() > 5)) return ok();
+  return unknown_trajectory(name);
+}
 
 Result<std::shared_ptr<const Trajectory>> make_builtin_trajectory(const std::string& name,
                                                                   const TrajectoryParams& params) {
@@ -335,11 +357,7 @@ Result<std::shared_ptr<const Trajectory>> make_builtin_trajectory(const std::str
     const double yaw_amp = params.yaw_rate_rad_s / yaw_w;
     yaw = [yaw_amp, yaw_w](double t) { return yaw_amp * std::sin(yaw_w * t); };
   } else {
-    return fail(
-        ErrorCode::kInvalidArgument,
-        "trajectory: unknown '{}' "
-        "(hover|straight|figure8|survey|yaw_spin|aggressive|hover_square|corridor_run|file:<path>)",
-        name);
+    return unknown_trajectory(name);
   }
   return std::shared_ptr<const Trajectory>(std::make_shared<AnalyticTrajectory>(c, yaw));
 }

@@ -70,6 +70,9 @@ Mat3 tilt_attitude(const Vec3& accel_world, double yaw_rad);
 Result<std::shared_ptr<const Trajectory>> make_builtin_trajectory(const std::string& name,
                                                                   const TrajectoryParams& params);
 
+/// Ok for a built-in name or file:<path>; else the error lists the accepted names.
+Status validate_trajectory_name(const std::string& name);
+
 /// Time [s] at which hover_square's final 50 s hover ends / corridor_run comes to rest (plus
 /// 2 s); 0 for the other (open-ended) built-ins.
 double builtin_trajectory_end_s(const std::string& name, const TrajectoryParams& params);
