@@ -32,6 +32,8 @@ struct VioEngine::Impl {
   int64_t shift_ns{0};
   std::deque<ImuSample> imu;           // not yet consumed by the filter (plus the init window)
   std::vector<ImuSample> since_frame;  // consumed since the previous frame (ZUPT excitation)
+  std::vector<uint64_t> ids;           // this frame's feature ids (kept: no per-frame allocation)
+  std::vector<Vec2> xy;                // their normalized observations, same order
   std::optional<RangeReading> last_range;
   uint64_t frame_id{0};
   int reset_counter{0};
@@ -108,12 +110,16 @@ struct VioEngine::Impl {
     since_frame.clear();
     if (!filter.initialized()) return std::nullopt;
     const Mat3 R_prev = filter.state().R_world_body;
-    std::vector<ImuSample> batch(imu.begin(), imu.end());
-    filter.propagate(batch, t_imu_ns);
     while (!imu.empty() && imu.front().t_sample_ns <= t_imu_ns) {
       since_frame.push_back(imu.front());
       imu.pop_front();
     }
+    // The queue is time-ordered and propagate() stops at the first sample past the frame (it
+    // interpolates towards it), so that sample is all it needs beyond the consumed ones.
+    const bool lookahead = !imu.empty();
+    if (lookahead) since_frame.push_back(imu.front());
+    filter.propagate(since_frame, t_imu_ns);
+    if (lookahead) since_frame.pop_back();
     const Mat3& R_bc = camera.T_body_cam.linear();
     return Mat3(R_bc.transpose() * filter.state().R_world_body.transpose() * R_prev * R_bc);
   }
@@ -132,10 +138,8 @@ struct VioEngine::Impl {
       zupt = filter.zero_velocity_update(since_frame);
     }
     if (!zupt) filter.augment(frame_id);
-    std::vector<uint64_t> ids;
-    std::vector<Vec2> xy;
-    ids.reserve(tracked.features.size());
-    xy.reserve(tracked.features.size());
+    ids.clear();
+    xy.clear();
     for (const FeatureObservation& f : tracked.features) {
       ids.push_back(f.id);
       xy.push_back(f.xy_norm);
