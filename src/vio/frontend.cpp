@@ -138,9 +138,9 @@ TrackedFrame FeatureTracker::track(const cv::Mat& gray, int64_t t_cam_ns,
 
     std::vector<cv::Point2f> predicted = prev_px;
     if (R_cur_prev_cam) {
-      const auto xy_prev = model_.undistort(prev_px);
       for (std::size_t i = 0; i < n; ++i) {
-        const Vec3 d_cur = *R_cur_prev_cam * Vec3(xy_prev[i].x(), xy_prev[i].y(), 1.0);
+        const Vec2& xy_prev = tracks_[i].xy_norm;
+        const Vec3 d_cur = *R_cur_prev_cam * Vec3(xy_prev.x(), xy_prev.y(), 1.0);
         // Directions that rotate behind the camera (or nearly so) keep the old position.
         if (d_cur.z() > 0.2) predicted[i] = model_.project(d_cur);
       }
@@ -180,30 +180,30 @@ TrackedFrame FeatureTracker::track(const cv::Mat& gray, int64_t t_cam_ns,
     }
     out.mean_klt_error = error_count > 0 ? error_sum / error_count : 0.0;
 
-    if (!kept.empty()) {
-      std::vector<cv::Point2f> a;
-      std::vector<cv::Point2f> b;
-      a.reserve(kept.size());
-      b.reserve(kept.size());
-      for (const std::size_t i : kept) {
-        a.push_back(prev_px[i]);
-        b.push_back(cur_px[i]);
-      }
-      const auto inlier = epipolar_inliers(a, b, R_cur_prev_cam, out);
-      std::vector<std::size_t> filtered;
-      filtered.reserve(kept.size());
-      for (std::size_t j = 0; j < kept.size(); ++j) {
-        if (inlier[j] != 0) filtered.push_back(kept[j]);
-      }
-      kept = std::move(filtered);
+    std::vector<cv::Point2f> a;
+    std::vector<cv::Point2f> b;
+    std::vector<Vec2> xa;
+    a.reserve(kept.size());
+    b.reserve(kept.size());
+    xa.reserve(kept.size());
+    for (const std::size_t i : kept) {
+      a.push_back(prev_px[i]);
+      b.push_back(cur_px[i]);
+      xa.push_back(tracks_[i].xy_norm);
     }
+    // Undistorted once here; a kept track carries it on (next frame's prediction and output).
+    const std::vector<Vec2> xb = model_.undistort(b);
+    const auto inlier =
+        kept.empty() ? std::vector<uchar>{} : epipolar_inliers(a, b, xa, xb, R_cur_prev_cam, out);
 
     std::vector<Track> next;
     next.reserve(kept.size());
     double parallax_sum = 0.0;
-    for (const std::size_t i : kept) {
+    for (std::size_t j = 0; j < kept.size(); ++j) {
+      if (inlier[j] == 0) continue;
+      const std::size_t i = kept[j];
       parallax_sum += distance(prev_px[i], cur_px[i]);
-      next.push_back(Track{tracks_[i].id, cur_px[i], tracks_[i].length + 1});
+      next.push_back(Track{tracks_[i].id, cur_px[i], tracks_[i].length + 1, xb[j]});
     }
     out.mean_parallax_px = next.empty() ? 0.0 : parallax_sum / static_cast<double>(next.size());
     out.lost_features += static_cast<int>(n - next.size());
@@ -212,16 +212,13 @@ TrackedFrame FeatureTracker::track(const cv::Mat& gray, int64_t t_cam_ns,
 
   detect(image, out);
 
-  std::vector<cv::Point2f> px(tracks_.size());
-  for (std::size_t i = 0; i < tracks_.size(); ++i) px[i] = tracks_[i].px;
-  const auto xy = model_.undistort(px);
   out.features.reserve(tracks_.size());
-  for (std::size_t i = 0; i < tracks_.size(); ++i) {
+  for (const Track& t : tracks_) {
     FeatureObservation obs;
-    obs.id = tracks_[i].id;
-    obs.px = Vec2(static_cast<double>(px[i].x), static_cast<double>(px[i].y));
-    obs.xy_norm = xy[i];
-    obs.track_length = tracks_[i].length;
+    obs.id = t.id;
+    obs.px = Vec2(static_cast<double>(t.px.x), static_cast<double>(t.px.y));
+    obs.xy_norm = t.xy_norm;
+    obs.track_length = t.length;
     out.features.push_back(obs);
   }
   prev_pyramid_ = std::move(pyramid);
@@ -230,13 +227,13 @@ TrackedFrame FeatureTracker::track(const cv::Mat& gray, int64_t t_cam_ns,
 
 std::vector<uchar> FeatureTracker::epipolar_inliers(const std::vector<cv::Point2f>& prev_px,
                                                     const std::vector<cv::Point2f>& cur_px,
+                                                    const std::vector<Vec2>& xa,
+                                                    const std::vector<Vec2>& xb,
                                                     const std::optional<Mat3>& R_cur_prev_cam,
                                                     TrackedFrame& out) const {
   const std::size_t n = prev_px.size();
   std::vector<uchar> inlier(n, 1);
   if (static_cast<int>(n) < options_.ransac_min_points) return inlier;
-  const auto xa = model_.undistort(prev_px);
-  const auto xb = model_.undistort(cur_px);
   const double f = 0.5 * (model_.calibration().fx + model_.calibration().fy);
 
   // Motion that geometry can explain: with the gyro rotation, what is left after derotation
@@ -464,6 +461,7 @@ void FeatureTracker::detect(const cv::Mat& image, TrackedFrame& out) {
   // spreads over the whole image instead of filling the first cells.
   std::vector<std::size_t> next(static_cast<std::size_t>(cells), 0);
   int added = 0;
+  const std::size_t first_new = tracks_.size();
   for (int level = 1; level <= per_cell && added < free_slots; ++level) {
     for (std::size_t c = 0; c < candidates.size() && added < free_slots; ++c) {
       if (count[c] >= level) continue;
@@ -474,7 +472,7 @@ void FeatureTracker::detect(const cv::Mat& image, TrackedFrame& out) {
         const int iy = cvRound(p.y);
         if (ix < 0 || iy < 0 || ix >= mask.cols || iy >= mask.rows) continue;
         if (mask.at<uchar>(iy, ix) == 0) continue;
-        tracks_.push_back(Track{next_id_++, p, 1});
+        tracks_.push_back(Track{next_id_++, p, 1, Vec2::Zero()});
         cv::circle(mask, cv::Point(ix, iy), options_.min_distance_px, cv::Scalar(0), -1);
         ++count[c];
         ++added;
@@ -483,6 +481,13 @@ void FeatureTracker::detect(const cv::Mat& image, TrackedFrame& out) {
     }
   }
   out.new_features = added;
+  std::vector<cv::Point2f> new_px;
+  new_px.reserve(tracks_.size() - first_new);
+  for (std::size_t i = first_new; i < tracks_.size(); ++i) new_px.push_back(tracks_[i].px);
+  const std::vector<Vec2> new_xy = model_.undistort(new_px);
+  for (std::size_t i = first_new; i < tracks_.size(); ++i) {
+    tracks_[i].xy_norm = new_xy[i - first_new];
+  }
 }
 
 }  // namespace vn::vio

@@ -102,11 +102,14 @@ class FeatureTracker {
     uint64_t id;
     cv::Point2f px;
     int length;
+    Vec2 xy_norm;  // undistorted px, computed once when the track gets this position
   };
 
   void detect(const cv::Mat& image, TrackedFrame& out);
   [[nodiscard]] std::vector<uchar> epipolar_inliers(const std::vector<cv::Point2f>& prev_px,
                                                     const std::vector<cv::Point2f>& cur_px,
+                                                    const std::vector<Vec2>& xa,
+                                                    const std::vector<Vec2>& xb,
                                                     const std::optional<Mat3>& R_cur_prev_cam,
                                                     TrackedFrame& out) const;
   [[nodiscard]] std::vector<uchar> translation_ransac(const std::vector<Vec3>& derotated_prev,
