@@ -34,10 +34,6 @@ Vec3 gravity_vec(double g) {
   return Vec3(0.0, 0.0, -g);
 }
 
-bool all_finite(const MatX& m) {
-  return m.allFinite();
-}
-
 }  // namespace
 
 ImuState integrate_imu(const ImuState& state, const Vec3& omega_rad_s, const Vec3& accel_m_s2,
@@ -455,12 +451,13 @@ void MsckfFilter::update_with_tracks(std::vector<Track>& tracks) {
   Eigen::Index total_rows = 0;
   double ratio_sum = 0.0;
   int candidates = 0;
+  // Over a known floor only floor-consistent tracks are used: a free triangulation would take
+  // its depth from the filter's own (possibly wrong) scale and confirm it. (The state does not
+  // change before the stacked update below, so this holds for every track.)
+  const bool on_plane = plane_usable();
   for (const Track& t : tracks) {
     MatX H;
     VecX r;
-    // Over a known floor only floor-consistent tracks are used: a free triangulation would take
-    // its depth from the filter's own (possibly wrong) scale and confirm it.
-    const bool on_plane = plane_usable();
     if (!feature_jacobian(t, on_plane, H, r)) {
       ++stats_.features_rejected;
       continue;
@@ -586,14 +583,12 @@ bool MsckfFilter::range_update(const RangeReading& reading) {
   const double predicted = h / cos_tilt;
   const auto n = P_.rows();
   MatX H = MatX::Zero(1, n);
-  double* row = H.data();  // 1×n: column j is row[j]
-  if (row == nullptr) return false;
-  row[kPos + 2] = 1.0 / cos_tilt;
+  H(0, kPos + 2) = 1.0 / cos_tilt;
   // cos_tilt = e3ᵀ·exp(δθ)·R̂·e3 → ∂/∂δθ = −e3ᵀ[R̂e3]×; predicted = h / cos_tilt.
   // With a = R̂e3 (body z in world), −e3ᵀ[a]× = (a_y, −a_x, 0).
   const double k = -h / (cos_tilt * cos_tilt);
-  row[kTheta] = k * R(1, 2);
-  row[kTheta + 1] = -k * R(0, 2);
+  H(0, kTheta) = k * R(1, 2);
+  H(0, kTheta + 1) = -k * R(0, 2);
   VecX r(1);
   r(0) = reading.range_m - predicted;
   const double var = options_.range_sigma_m * options_.range_sigma_m;
@@ -646,7 +641,7 @@ void MsckfFilter::inject(const VecX& dx) {
 
 Divergence MsckfFilter::check_divergence() const {
   if (!initialized_) return Divergence::kNone;
-  if (!all_finite(P_) || !state_.p_world_m.allFinite() || !state_.v_world_m_s.allFinite() ||
+  if (!P_.allFinite() || !state_.p_world_m.allFinite() || !state_.v_world_m_s.allFinite() ||
       !state_.R_world_body.allFinite()) {
     return Divergence::kCovariance;
   }
