@@ -583,12 +583,17 @@ bool MsckfFilter::range_update(const RangeReading& reading) {
   const double predicted = h / cos_tilt;
   const auto n = P_.rows();
   MatX H = MatX::Zero(1, n);
-  H(0, kPos + 2) = 1.0 / cos_tilt;
+  // Written through the data pointer: GCC 12 at -O2 (the TSan CI build) reports H(0, j) on a
+  // dynamic 1×n matrix as a "potential null pointer dereference" (-Werror). 1×n: column j is
+  // row[j].
+  double* row = H.data();
+  if (row == nullptr) return false;
+  row[kPos + 2] = 1.0 / cos_tilt;
   // cos_tilt = e3ᵀ·exp(δθ)·R̂·e3 → ∂/∂δθ = −e3ᵀ[R̂e3]×; predicted = h / cos_tilt.
   // With a = R̂e3 (body z in world), −e3ᵀ[a]× = (a_y, −a_x, 0).
   const double k = -h / (cos_tilt * cos_tilt);
-  H(0, kTheta) = k * R(1, 2);
-  H(0, kTheta + 1) = -k * R(0, 2);
+  row[kTheta] = k * R(1, 2);
+  row[kTheta + 1] = -k * R(0, 2);
   VecX r(1);
   r(0) = reading.range_m - predicted;
   const double var = options_.range_sigma_m * options_.range_sigma_m;
