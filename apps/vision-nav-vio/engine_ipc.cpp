@@ -167,9 +167,7 @@ Result<std::unique_ptr<Worker>> Worker::start(const vio::VioOptions& options,
                                               const WorkerOptions& worker) {
   auto engine = vio::VioEngine::create(options, camera);
   if (!engine) return tl::unexpected(engine.error());
-  // Poses are stamped on the IMU clock: t_imu = t_cam + shift (Kalibr).
-  const auto shift_ns = static_cast<int64_t>(std::llround(camera.timeshift_cam_imu_s * 1e9));
-  std::unique_ptr<Worker> w(new Worker(std::move(*engine), worker, shift_ns));
+  std::unique_ptr<Worker> w(new Worker(std::move(*engine), worker));
   w->thread_ = std::thread([raw = w.get()] { raw->run(); });
   return w;
 }
@@ -254,7 +252,8 @@ void Worker::run() {
         pose = pose_from_estimate(*estimate);
       } else {
         // No estimate yet (initialising, or a frame out of order): say so at the frame rate.
-        pose = init_pose(frame.t_exposure_ns + shift_ns_, engine_.reset_counter());
+        // Stamped on the IMU clock like the estimates (t_imu = t_cam + shift, Kalibr).
+        pose = init_pose(engine_.imu_time_ns(frame.t_exposure_ns), engine_.reset_counter());
       }
     }
     lock.lock();

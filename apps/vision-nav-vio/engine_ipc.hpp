@@ -76,13 +76,12 @@ class Worker {
   void wait_idle();
 
  private:
-  Worker(vio::VioEngine engine, const WorkerOptions& options, int64_t shift_ns)
-      : engine_(std::move(engine)), options_(options), shift_ns_(shift_ns) {}
+  Worker(vio::VioEngine engine, const WorkerOptions& options)
+      : engine_(std::move(engine)), options_(options) {}
   void run();
 
   vio::VioEngine engine_;
   WorkerOptions options_;
-  int64_t shift_ns_{0};
   mutable std::mutex mutex_;
   std::condition_variable wake_;
   std::condition_variable idle_;

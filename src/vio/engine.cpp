@@ -245,7 +245,7 @@ void VioEngine::add_range(const RangeReading& reading) {
 }
 
 std::optional<VioEstimate> VioEngine::add_frame(const Frame& frame) {
-  const int64_t t_imu = frame.t_exposure_ns + impl_->shift_ns;
+  const int64_t t_imu = imu_time_ns(frame.t_exposure_ns);
   if (impl_->filter.initialized() && t_imu <= impl_->filter.state().t_ns) return std::nullopt;
   const std::optional<Mat3> R_cur_prev_cam = impl_->prepare(t_imu);
   const TrackedFrame tracked =
@@ -254,7 +254,7 @@ std::optional<VioEstimate> VioEngine::add_frame(const Frame& frame) {
 }
 
 std::optional<VioEstimate> VioEngine::add_tracked(const TrackedFrame& tracked) {
-  const int64_t t_imu = tracked.t_cam_ns + impl_->shift_ns;
+  const int64_t t_imu = imu_time_ns(tracked.t_cam_ns);
   if (impl_->filter.initialized() && t_imu <= impl_->filter.state().t_ns) return std::nullopt;
   impl_->prepare(t_imu);
   return impl_->finish(tracked, t_imu);
@@ -264,6 +264,10 @@ void VioEngine::reset() {
   impl_->clear();
   impl_->imu.clear();
   ++impl_->reset_counter;
+}
+
+int64_t VioEngine::imu_time_ns(int64_t t_cam_ns) const {
+  return t_cam_ns + impl_->shift_ns;
 }
 
 int VioEngine::reset_counter() const {

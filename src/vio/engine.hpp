@@ -53,6 +53,8 @@ class VioEngine {
   std::optional<VioEstimate> add_tracked(const TrackedFrame& tracked);
   /// Forgets everything and re-initialises (counts as a reset).
   void reset();
+  /// IMU-clock time of a camera-clock stamp (t_cam + the calibration's timeshift).
+  [[nodiscard]] int64_t imu_time_ns(int64_t t_cam_ns) const;
   /// Resets since start (own divergence resets and reset() calls).
   [[nodiscard]] int reset_counter() const;
   /// The filter (diagnostics and tests).

@@ -1,7 +1,5 @@
 #include "vio/vio_estimator_adapter.hpp"
 
-#include <cmath>
-
 namespace vn::vio {
 
 Result<std::unique_ptr<VioEstimatorAdapter>> VioEstimatorAdapter::create(
@@ -13,9 +11,7 @@ Result<std::unique_ptr<VioEstimatorAdapter>> VioEstimatorAdapter::create(
   }
   auto engine = VioEngine::create(options, params.camera);
   if (!engine) return tl::unexpected(engine.error());
-  const auto shift_ns = static_cast<int64_t>(std::llround(params.camera.timeshift_cam_imu_s * 1e9));
-  return std::unique_ptr<VioEstimatorAdapter>(
-      new VioEstimatorAdapter(std::move(*engine), shift_ns));
+  return std::unique_ptr<VioEstimatorAdapter>(new VioEstimatorAdapter(std::move(*engine)));
 }
 
 void VioEstimatorAdapter::add_imu(const ImuSample& sample) {
@@ -29,7 +25,7 @@ void VioEstimatorAdapter::add_range(const RangeReading& reading) {
 std::optional<EstimatorOutput> VioEstimatorAdapter::add_frame(const Frame& frame) {
   const auto estimate = engine_.add_frame(frame);
   EstimatorOutput out;
-  out.t_ns = frame.t_exposure_ns + shift_ns_;
+  out.t_ns = engine_.imu_time_ns(frame.t_exposure_ns);
   out.extras["vio_reset_counter"] = static_cast<double>(engine_.reset_counter());
   if (!estimate) {
     state_ = EstimatorState::kInit;

@@ -34,10 +34,8 @@ class VioEstimatorAdapter final : public estimators::Estimator {
   void reset() override;
 
  private:
-  VioEstimatorAdapter(VioEngine engine, int64_t shift_ns)
-      : engine_(std::move(engine)), shift_ns_(shift_ns) {}
+  explicit VioEstimatorAdapter(VioEngine engine) : engine_(std::move(engine)) {}
   VioEngine engine_;
-  int64_t shift_ns_{0};
   EstimatorState state_{EstimatorState::kInit};
 };
 
