@@ -68,15 +68,27 @@ nlohmann::json opt_json(const std::optional<double>& v) {
 
 // ---- trajectory evaluation -------------------------------------------------------------------
 
-Result<Sim3> umeyama_align(const std::vector<Vec3>& source, const std::vector<Vec3>& target,
-                           bool with_scale) {
+namespace {
+
+// Both point sets pair up one to one, at least `min_pairs` of them.
+Status check_pairs(const std::vector<Vec3>& source, const std::vector<Vec3>& target,
+                   size_t min_pairs) {
   if (source.size() != target.size()) {
     return fail(ErrorCode::kInvalidArgument, "align: {} estimate vs {} truth points", source.size(),
                 target.size());
   }
-  if (source.size() < 3) {
-    return fail(ErrorCode::kInvalidArgument, "align: need >= 3 point pairs, got {}", source.size());
+  if (source.size() < min_pairs) {
+    return fail(ErrorCode::kInvalidArgument, "align: need >= {} point pairs, got {}", min_pairs,
+                source.size());
   }
+  return ok();
+}
+
+}  // namespace
+
+Result<Sim3> umeyama_align(const std::vector<Vec3>& source, const std::vector<Vec3>& target,
+                           bool with_scale) {
+  if (auto s = check_pairs(source, target, 3); !s) return tl::unexpected(s.error());
   Eigen::Matrix3Xd src(3, static_cast<Eigen::Index>(source.size()));
   Eigen::Matrix3Xd dst(3, static_cast<Eigen::Index>(target.size()));
   for (size_t i = 0; i < source.size(); ++i) {
@@ -98,13 +110,7 @@ Result<Sim3> umeyama_align(const std::vector<Vec3>& source, const std::vector<Ve
 }
 
 Result<Sim3> align_position_yaw(const std::vector<Vec3>& source, const std::vector<Vec3>& target) {
-  if (source.size() != target.size()) {
-    return fail(ErrorCode::kInvalidArgument, "align: {} estimate vs {} truth points", source.size(),
-                target.size());
-  }
-  if (source.size() < 2) {
-    return fail(ErrorCode::kInvalidArgument, "align: need >= 2 point pairs, got {}", source.size());
-  }
+  if (auto s = check_pairs(source, target, 2); !s) return tl::unexpected(s.error());
   Vec3 ms = Vec3::Zero();
   Vec3 mt = Vec3::Zero();
   for (size_t i = 0; i < source.size(); ++i) {
@@ -162,33 +168,36 @@ AteResult ate_with(const std::vector<Vec3>& e, const std::vector<Vec3>& g, const
   return r;
 }
 
-void positions(const std::vector<StampedPose>& poses, std::vector<Vec3>& out) {
+std::vector<Vec3> positions(const std::vector<StampedPose>& poses) {
+  std::vector<Vec3> out;
   out.reserve(poses.size());
   for (const auto& p : poses) out.push_back(p.T_world_body.translation());
+  return out;
+}
+
+// ATE of the estimate's positions after `align` (estimate points, truth points) -> Sim3.
+template <typename Align>
+Result<AteResult> ate_after(const std::vector<StampedPose>& estimate,
+                            const std::vector<StampedPose>& truth, Align align) {
+  const std::vector<Vec3> e = positions(estimate);
+  const std::vector<Vec3> g = positions(truth);
+  auto sim3 = align(e, g);
+  if (!sim3) return tl::unexpected(sim3.error());
+  return ate_with(e, g, *sim3);
 }
 
 }  // namespace
 
 Result<AteResult> compute_ate(const std::vector<StampedPose>& estimate,
                               const std::vector<StampedPose>& truth, bool with_scale) {
-  std::vector<Vec3> e;
-  std::vector<Vec3> g;
-  positions(estimate, e);
-  positions(truth, g);
-  auto align = umeyama_align(e, g, with_scale);
-  if (!align) return tl::unexpected(align.error());
-  return ate_with(e, g, *align);
+  return ate_after(estimate, truth, [with_scale](const auto& e, const auto& g) {
+    return umeyama_align(e, g, with_scale);
+  });
 }
 
 Result<AteResult> compute_ate_yaw(const std::vector<StampedPose>& estimate,
                                   const std::vector<StampedPose>& truth) {
-  std::vector<Vec3> e;
-  std::vector<Vec3> g;
-  positions(estimate, e);
-  positions(truth, g);
-  auto align = align_position_yaw(e, g);
-  if (!align) return tl::unexpected(align.error());
-  return ate_with(e, g, *align);
+  return ate_after(estimate, truth, align_position_yaw);
 }
 
 RpeResult compute_rpe(const std::vector<StampedPose>& estimate,
