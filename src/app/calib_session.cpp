@@ -231,18 +231,12 @@ Result<nlohmann::json> CalibrationSession::capture(const Frame& frame) {
       {"session", state_locked()}};
 }
 
-std::vector<std::string> CalibrationSession::guidance_locked() const {
+std::vector<std::string> CalibrationSession::guidance_locked(int accepted, int tilted) const {
   std::vector<std::string> out;
   if (state_ == CalibSessionState::kIdle) {
     out.emplace_back("Start a session, then hold the calibration board in front of the camera.");
     return out;
   }
-  const int accepted = static_cast<int>(
-      std::count_if(frames_.begin(), frames_.end(), [](const Captured& c) { return c.accepted; }));
-  const int tilted =
-      static_cast<int>(std::count_if(frames_.begin(), frames_.end(), [&](const Captured& c) {
-        return c.accepted && c.tilt_deg > opt_.intrinsics.tilt_min_deg;
-      }));
   if (!frames_.empty() && !frames_.back().accepted) {
     out.push_back(fmt::format(
         "The last frame showed {} tags (need {}): bring the whole board into view, closer and "
@@ -288,13 +282,20 @@ std::vector<std::string> CalibrationSession::guidance_locked() const {
   return out;
 }
 
-nlohmann::json CalibrationSession::state_locked() const {
-  const int accepted = static_cast<int>(
+int CalibrationSession::accepted_locked() const {
+  return static_cast<int>(
       std::count_if(frames_.begin(), frames_.end(), [](const Captured& c) { return c.accepted; }));
-  const int tilted =
-      static_cast<int>(std::count_if(frames_.begin(), frames_.end(), [&](const Captured& c) {
-        return c.accepted && c.tilt_deg > opt_.intrinsics.tilt_min_deg;
-      }));
+}
+
+int CalibrationSession::tilted_locked() const {
+  return static_cast<int>(std::count_if(frames_.begin(), frames_.end(), [&](const Captured& c) {
+    return c.accepted && c.tilt_deg > opt_.intrinsics.tilt_min_deg;
+  }));
+}
+
+nlohmann::json CalibrationSession::state_locked() const {
+  const int accepted = accepted_locked();
+  const int tilted = tilted_locked();
   int covered = 0;
   for (int n : cells_) covered += n > 0 ? 1 : 0;
   nlohmann::json frames = nlohmann::json::array();
@@ -329,7 +330,7 @@ nlohmann::json CalibrationSession::state_locked() const {
             {"coveredFraction",
              cells_.empty() ? 0.0
                             : static_cast<double>(covered) / static_cast<double>(cells_.size())}}},
-          {"guidance", guidance_locked()},
+          {"guidance", guidance_locked(accepted, tilted)},
           {"progress", progress_},
           {"result", result},
           {"error", error_.empty() ? nlohmann::json(nullptr) : nlohmann::json(error_)}};
@@ -349,8 +350,7 @@ Status CalibrationSession::solve(ProgressFn progress, DoneFn done) {
   if (state_ == CalibSessionState::kSolving) {
     return fail(ErrorCode::kUnavailable, "calibration session: a solve is already running");
   }
-  const int accepted = static_cast<int>(
-      std::count_if(frames_.begin(), frames_.end(), [](const Captured& c) { return c.accepted; }));
+  const int accepted = accepted_locked();
   if (accepted < opt_.intrinsics.min_frames) {
     return fail(ErrorCode::kUnavailable,
                 "calibration session: only {} of {} captured frames show >= {} board tags; need {} "
@@ -423,8 +423,7 @@ Result<std::string> CalibrationSession::camchain_for_apply() const {
   return calibration::write_camchain(chain);
 }
 
-void CalibrationSession::mark_applied() {
-  std::lock_guard lock(mutex_);
+void CalibrationSession::close_locked() {
   ++generation_;
   state_ = CalibSessionState::kIdle;
   frames_.clear();
@@ -433,17 +432,17 @@ void CalibrationSession::mark_applied() {
   result_.reset();
 }
 
+void CalibrationSession::mark_applied() {
+  std::lock_guard lock(mutex_);
+  close_locked();
+}
+
 Status CalibrationSession::cancel() {
   std::lock_guard lock(mutex_);
   if (state_ == CalibSessionState::kIdle) {
     return fail(ErrorCode::kNotFound, "calibration session: none open");
   }
-  ++generation_;
-  state_ = CalibSessionState::kIdle;
-  frames_.clear();
-  std::fill(cells_.begin(), cells_.end(), 0);
-  progress_ = nullptr;
-  result_.reset();
+  close_locked();
   error_.clear();
   return ok();
 }

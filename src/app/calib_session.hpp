@@ -100,7 +100,10 @@ class CalibrationSession {
     double tilt_deg{-1.0};  // board tilt against the optical axis; < 0 unknown
   };
   nlohmann::json state_locked() const;
-  std::vector<std::string> guidance_locked() const;
+  int accepted_locked() const;  // captured frames that show the board
+  int tilted_locked() const;    // accepted frames tilted past intrinsics.tilt_min_deg
+  std::vector<std::string> guidance_locked(int accepted, int tilted) const;
+  void close_locked();  // back to idle; a running solve's result will be dropped
   void join_solver();
 
   CalibSessionOptions opt_;
