@@ -57,7 +57,7 @@ bool token_equal(const std::string& a, const std::string& b) {
   return diff == 0;
 }
 
-Status no_sessions() {
+tl::unexpected<Error> no_sessions() {
   return fail(ErrorCode::kNotFound, "calibration sessions are not available on this service");
 }
 
@@ -67,19 +67,19 @@ Result<LiveFrame> ApiBackend::live_frame(std::optional<int64_t> /*t_ns*/) {
   return fail(ErrorCode::kNotFound, "this service has no live camera view");
 }
 Result<nlohmann::json> ApiBackend::calibration_session_start(const std::string& /*body*/) {
-  return tl::unexpected(no_sessions().error());
+  return no_sessions();
 }
 Result<nlohmann::json> ApiBackend::calibration_session_capture() {
-  return tl::unexpected(no_sessions().error());
+  return no_sessions();
 }
 Result<nlohmann::json> ApiBackend::calibration_session_state() {
-  return tl::unexpected(no_sessions().error());
+  return no_sessions();
 }
 Result<nlohmann::json> ApiBackend::calibration_session_solve() {
-  return tl::unexpected(no_sessions().error());
+  return no_sessions();
 }
 Result<nlohmann::json> ApiBackend::calibration_session_apply() {
-  return tl::unexpected(no_sessions().error());
+  return no_sessions();
 }
 Status ApiBackend::calibration_session_cancel() {
   return no_sessions();
@@ -176,40 +176,37 @@ void HttpApi::install_routes() {
 
   // Live view: GETs need no token (like health); ?t_ns= picks one of the last frames kept so
   // the page can draw the image its /features answer belongs to.
-  const auto t_ns_param = [](const httplib::Request& req,
-                             httplib::Response& res) -> std::optional<std::optional<int64_t>> {
-    if (!req.has_param("t_ns")) return std::optional<int64_t>();
-    const auto v = req.get_param_value("t_ns");
-    int64_t t = 0;
-    const auto* end = v.data() + v.size();
-    const auto r = std::from_chars(v.data(), end, t);
-    if (v.empty() || r.ec != std::errc() || r.ptr != end) {
-      json_error(res, 400, "t_ns must be an integer (ns)");
-      return std::nullopt;
+  const auto live_frame = [this](const httplib::Request& req,
+                                 httplib::Response& res) -> std::optional<LiveFrame> {
+    std::optional<int64_t> t_ns;
+    if (req.has_param("t_ns")) {
+      const auto v = req.get_param_value("t_ns");
+      int64_t t = 0;
+      const auto* end = v.data() + v.size();
+      const auto r = std::from_chars(v.data(), end, t);
+      if (v.empty() || r.ec != std::errc() || r.ptr != end) {
+        json_error(res, 400, "t_ns must be an integer (ns)");
+        return std::nullopt;
+      }
+      t_ns = t;
     }
-    return std::optional<int64_t>(t);
-  };
-  s.Get("/api/v1/frame", [=, this](const httplib::Request& req, httplib::Response& res) {
-    const auto t = t_ns_param(req, res);
-    if (!t) return;
-    auto f = backend_.live_frame(*t);
+    auto f = backend_.live_frame(t_ns);
     if (!f) {
       json_error(res, status_for(f.error()), f.error().message);
-      return;
+      return std::nullopt;
     }
     res.set_header("Cache-Control", "no-store");
+    return std::move(*f);
+  };
+  s.Get("/api/v1/frame", [=](const httplib::Request& req, httplib::Response& res) {
+    const auto f = live_frame(req, res);
+    if (!f) return;
     res.set_header("X-Frame-T-Ns", std::to_string(f->t_ns));
     res.set_content(f->jpeg, "image/jpeg");
   });
-  s.Get("/api/v1/features", [=, this](const httplib::Request& req, httplib::Response& res) {
-    const auto t = t_ns_param(req, res);
-    if (!t) return;
-    auto f = backend_.live_frame(*t);
-    if (!f) {
-      json_error(res, status_for(f.error()), f.error().message);
-      return;
-    }
-    res.set_header("Cache-Control", "no-store");
+  s.Get("/api/v1/features", [=](const httplib::Request& req, httplib::Response& res) {
+    const auto f = live_frame(req, res);
+    if (!f) return;
     // Element by element: GCC 12 -O2 sees a null dereference in nlohmann's std::array path.
     nlohmann::json points = nlohmann::json::array();
     for (const auto& p : f->points) points.push_back(nlohmann::json::array({p[0], p[1]}));
@@ -231,29 +228,24 @@ void HttpApi::install_routes() {
     res.status = status;
     res.set_content(dump_lenient(*r), "application/json");
   };
-  s.Post("/api/v1/calibration/session",
-         [=, this](const httplib::Request& req, httplib::Response& res) {
-           if (!authorised(req, res) || !within(req, res, options_.max_small_body)) return;
-           reply(res, backend_.calibration_session_start(req.body), 200);
-         });
+  const auto session_call = [&](const char* path, int status, auto call) {
+    s.Post(path, [=, this](const httplib::Request& req, httplib::Response& res) {
+      if (!authorised(req, res) || !within(req, res, options_.max_small_body)) return;
+      reply(res, call(req), status);
+    });
+  };
+  session_call("/api/v1/calibration/session", 200, [this](const httplib::Request& req) {
+    return backend_.calibration_session_start(req.body);
+  });
   s.Get("/api/v1/calibration/session", [=, this](const httplib::Request&, httplib::Response& res) {
     reply(res, backend_.calibration_session_state(), 200);
   });
-  s.Post("/api/v1/calibration/session/capture",
-         [=, this](const httplib::Request& req, httplib::Response& res) {
-           if (!authorised(req, res) || !within(req, res, options_.max_small_body)) return;
-           reply(res, backend_.calibration_session_capture(), 200);
-         });
-  s.Post("/api/v1/calibration/session/solve",
-         [=, this](const httplib::Request& req, httplib::Response& res) {
-           if (!authorised(req, res) || !within(req, res, options_.max_small_body)) return;
-           reply(res, backend_.calibration_session_solve(), 202);
-         });
-  s.Post("/api/v1/calibration/session/apply",
-         [=, this](const httplib::Request& req, httplib::Response& res) {
-           if (!authorised(req, res) || !within(req, res, options_.max_small_body)) return;
-           reply(res, backend_.calibration_session_apply(), 200);
-         });
+  session_call("/api/v1/calibration/session/capture", 200,
+               [this](const httplib::Request&) { return backend_.calibration_session_capture(); });
+  session_call("/api/v1/calibration/session/solve", 202,
+               [this](const httplib::Request&) { return backend_.calibration_session_solve(); });
+  session_call("/api/v1/calibration/session/apply", 200,
+               [this](const httplib::Request&) { return backend_.calibration_session_apply(); });
   s.Delete("/api/v1/calibration/session",
            [=, this](const httplib::Request& req, httplib::Response& res) {
              if (!authorised(req, res) || !within(req, res, options_.max_small_body)) return;
