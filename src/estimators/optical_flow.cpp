@@ -214,10 +214,8 @@ std::optional<EstimatorOutput> FlowEstimatorBase::add_frame(const Frame& frame) 
     // A malformed frame breaks the chain: the next good frame starts over.
     processor_.reset();
     prev_frame_ns_.reset();
-    features_frame_ns_.reset();
     return std::nullopt;
   }
-  features_frame_ns_ = t;
   features_camera_id_ = frame.camera_id;
   if (!prev_frame_ns_ || t - *prev_frame_ns_ > options_.max_frame_gap_ns) {
     if (prev_frame_ns_) {
@@ -419,9 +417,10 @@ EstimatorOutput FlowEstimatorBase::emit() {
 }
 
 std::optional<FeatureView> FlowEstimatorBase::tracked_features() const {
-  if (!features_frame_ns_) return std::nullopt;
+  // prev_frame_ns_ is the frame the processor last processed: its features belong to it.
+  if (!prev_frame_ns_) return std::nullopt;
   FeatureView v;
-  v.t_exposure_ns = *features_frame_ns_;
+  v.t_exposure_ns = *prev_frame_ns_;
   v.camera_id = features_camera_id_;
   v.points_px.reserve(processor_.features().size());
   for (const auto& p : processor_.features())
@@ -431,7 +430,6 @@ std::optional<FeatureView> FlowEstimatorBase::tracked_features() const {
 
 void FlowEstimatorBase::reset() {
   processor_.reset();
-  features_frame_ns_.reset();
   aligner_.clear();
   gyro_bias_.reset();
   sync_meter_.clear();

@@ -157,8 +157,7 @@ class FlowEstimatorBase : public Estimator {
   EstimatorState state_{EstimatorState::kInit};
   int good_streak_{0};
   std::optional<int64_t> prev_frame_ns_;
-  std::optional<int64_t> features_frame_ns_;  // frame the processor's features belong to
-  int features_camera_id_{0};
+  int features_camera_id_{0};    // camera of the frame at prev_frame_ns_ (the live view's points)
   double frame_period_ns_{0.0};  // smoothed frame interval (0 = none yet)
   std::deque<PendingFrame> pending_;
   std::optional<Window> window_;
