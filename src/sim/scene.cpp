@@ -180,23 +180,21 @@ float Scene::shade(Face face, const Vec2& tex_m, double footprint_m) const {
 Status Scene::check_inside(const Vec3& p, double margin_m, double t_s) const {
   if (kind_ == SceneKind::kGround) return ok();
   static constexpr std::array<const char*, 3> kAxis{"x", "y", "z"};
+  // Face 2a (low) / 2a + 1 (high) of axis a, at `bound`.
+  auto crossed = [&](int a, int face, double bound) {
+    return fail(ErrorCode::kOutOfRange,
+                "{}: the trajectory reaches {} = {:.2f} m at t = {:.1f} s, within {} m of (or "
+                "past) the face at {:.2f} m",
+                field_names_[static_cast<size_t>(face)], kAxis[static_cast<size_t>(a)], p[a], t_s,
+                margin_m, bound);
+  };
   for (int a = 0; a < 3; ++a) {
     if (a == 2 && !ceiling_) {
       // Open top: only the floor bounds the body (walls above the top are sky).
     } else if (!(p[a] <= max_[a] - margin_m)) {
-      const auto& field = field_names_[static_cast<size_t>(2 * a + 1)];
-      return fail(ErrorCode::kOutOfRange,
-                  "{}: the trajectory reaches {} = {:.2f} m at t = {:.1f} s, within {} m of (or "
-                  "past) the face at {:.2f} m",
-                  field, kAxis[static_cast<size_t>(a)], p[a], t_s, margin_m, max_[a]);
+      return crossed(a, 2 * a + 1, max_[a]);
     }
-    if (a < 2 && !(p[a] >= min_[a] + margin_m)) {
-      const auto& field = field_names_[static_cast<size_t>(2 * a)];
-      return fail(ErrorCode::kOutOfRange,
-                  "{}: the trajectory reaches {} = {:.2f} m at t = {:.1f} s, within {} m of (or "
-                  "past) the face at {:.2f} m",
-                  field, kAxis[static_cast<size_t>(a)], p[a], t_s, margin_m, min_[a]);
-    }
+    if (a < 2 && !(p[a] >= min_[a] + margin_m)) return crossed(a, 2 * a, min_[a]);
   }
   return ok();
 }
