@@ -328,8 +328,7 @@
   function onProgress(p) {
     lastMsg = Date.now();
     if (p.session) wizardPoll();
-    $('calib-progress').value = Number(p.percent) || 0;
-    text('calib-stage', `${p.stage || ''} ${fmt(p.percent, 0, '%')} ${p.detail || ''}`.trim());
+    onProgressView(p);
   }
   function onComplete(c) {
     lastMsg = Date.now();
@@ -397,7 +396,7 @@
   setInterval(refreshFrame, FRAME_MS);
 
   // ---- calibration wizard (through the service's camera) ------------------------------------
-  let wizard = null; // the session state from the service
+  let wizardTimer = null; // the next poll while a solve runs
   async function wizardCall(method, pathPart) {
     const r = await fetch('api/v1/calibration/session' + pathPart, {
       method, headers: { 'Content-Type': 'application/json', ...authHeaders() }, body: method === 'DELETE' ? undefined : '{}',
@@ -420,7 +419,6 @@
     } catch (e) { /* the health loop notices a dead service */ }
   }
   function renderWizard(w) {
-    wizard = w;
     const st = w.state;
     text('wiz-state', st);
     $('wiz-capture').disabled = !(st === 'capturing' || st === 'solved' || st === 'failed');
@@ -462,7 +460,9 @@
       if ($('wiz-msg').textContent === 'Solving…') message('wiz-msg', true, 'Solved: check the result, then apply.');
     }
     if (st === 'failed' && w.error) { $('calib-result').className = 'error'; text('calib-result', 'Calibration failed: ' + w.error); }
-    if (st === 'solving') setTimeout(wizardPoll, 1000);
+    // One pending poll at most: progress events poll too, and each must not start its own chain.
+    clearTimeout(wizardTimer);
+    if (st === 'solving') wizardTimer = setTimeout(wizardPoll, 1000);
   }
   function onProgressView(p) {
     $('calib-progress').value = Number(p.percent) || 0;

@@ -17,7 +17,7 @@ const { spawn } = require('node:child_process');
 const readline = require('node:readline');
 const { chromium } = require('playwright-core');
 
-const REPO = path.resolve(__dirname, '..', '..');
+const { webRoot } = require('./common.js');
 const TOKEN = 'browser-test-token-0123456789';
 const WAIT = { timeout: 15000 }; // bound on waiting for the page to reflect a change (not a speed check)
 const CHROMIUM_ARGS = ['--no-sandbox', '--disable-gpu', '--disable-quic', '--no-first-run',
@@ -42,16 +42,6 @@ cam0:
 `;
 // Principal point outside the 640x480 image: parse_camchain must refuse it, naming the field.
 const BAD_CAMCHAIN = VALID_CAMCHAIN.replace('[420.0, 421.0, 320.0, 240.0]', '[420.0, 421.0, 900.0, 240.0]');
-
-/** The dashboard as web/build.js builds it (what the service and `cmake --install` serve). */
-let builtWeb = null;
-function webRoot() {
-  if (!builtWeb) {
-    builtWeb = path.join(process.env.VN_BUILD_DIR, 'browser-web');
-    require(path.join(REPO, 'web', 'build.js')).build(builtWeb);
-  }
-  return builtWeb;
-}
 
 function artifactsDir() {
   const dir = path.join(process.env.VN_BUILD_DIR, 'browser-artifacts');

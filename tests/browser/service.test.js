@@ -17,7 +17,7 @@ const { spawn } = require('node:child_process');
 const net = require('node:net');
 const { chromium } = require('playwright-core');
 
-const REPO = path.resolve(__dirname, '..', '..');
+const { webRoot } = require('./common.js');
 const TOKEN = 'browser-test-token-0123456789';
 const WAIT = { timeout: 30000 }; // bound on waiting for the page to reflect a change (not a speed check)
 const CHROMIUM_ARGS = ['--no-sandbox', '--disable-gpu', '--disable-quic', '--no-first-run',
@@ -28,16 +28,6 @@ let svc;
 let browser;
 let page;
 let base;
-
-/** The dashboard as web/build.js builds it (what the service and `cmake --install` serve). */
-let builtWeb = null;
-function webRoot() {
-  if (!builtWeb) {
-    builtWeb = path.join(process.env.VN_BUILD_DIR, 'browser-web');
-    require(path.join(REPO, 'web', 'build.js')).build(builtWeb);
-  }
-  return builtWeb;
-}
 
 function artifactsDir() {
   const dir = path.join(process.env.VN_BUILD_DIR, 'browser-artifacts');
