@@ -497,6 +497,22 @@ TEST(OpticalFlowEstimator, StateMachineInitConvergedDegradedAndBack) {
   EXPECT_NEAR(outs.back().flow->flow_distance_m, 2.0, 1e-9);
 }
 
+// A valid 2 m range reading and a level frame of `scene` from camera position c, both at t: the
+// IMU-timing tests below vary only what IMU the estimator has.
+std::optional<EstimatorOutput> level_frame_over_2m(OpticalFlowEstimator& est,
+                                                   const PlaneScene& scene, int64_t t,
+                                                   const Vec3& c) {
+  RangeReading r;
+  r.t_sample_ns = t;
+  r.range_m = 2.0;
+  r.valid = true;
+  est.add_range(r);
+  Frame f;
+  f.t_exposure_ns = t;
+  f.gray = scene.render(Mat3::Identity(), c);
+  return est.add_frame(f);
+}
+
 TEST(OpticalFlowEstimator, StaleGyroDegradesAndReportsNaNNotAStaleValue) {
   auto est = make_of(params_for(calibration()));
   PlaneScene scene(2.0);
@@ -512,15 +528,7 @@ TEST(OpticalFlowEstimator, StaleGyroDegradesAndReportsNaNNotAStaleValue) {
       s.accel_m_s2 = Vec3(0, 0, 9.81);
       est->add_imu(s);
     }
-    RangeReading r;
-    r.t_sample_ns = t;
-    r.range_m = 2.0;
-    r.valid = true;
-    est->add_range(r);
-    Frame f;
-    f.t_exposure_ns = t;
-    f.gray = scene.render(Mat3::Identity(), Vec3(0.01 * k, 0, 0));
-    if (auto o = est->add_frame(f)) outs.push_back(*o);
+    if (auto o = level_frame_over_2m(*est, scene, t, Vec3(0.01 * k, 0, 0))) outs.push_back(*o);
   }
   ASSERT_GT(outs.size(), 12u);
   EXPECT_TRUE(std::isfinite(outs[3].flow->integrated_xgyro));
@@ -545,15 +553,7 @@ TEST(OpticalFlowEstimator, LateImuDelaysTheOutputButKeepsTheGyro) {
       s.accel_m_s2 = Vec3(0, 0, 9.81);
       est->add_imu(s);
     }
-    RangeReading r;
-    r.t_sample_ns = t;
-    r.range_m = 2.0;
-    r.valid = true;
-    est->add_range(r);
-    Frame f;
-    f.t_exposure_ns = t;
-    f.gray = scene.render(Mat3::Identity(), Vec3::Zero());
-    if (auto o = est->add_frame(f)) outs.push_back(*o);
+    if (auto o = level_frame_over_2m(*est, scene, t, Vec3::Zero())) outs.push_back(*o);
   }
   ASSERT_GT(outs.size(), 5u);
   for (const auto& o : outs) {
@@ -581,15 +581,7 @@ TEST(OpticalFlowEstimator, WithoutAStreamingImuAFrameIsNotHeldForIt) {
         est->add_imu(s);
       }
     }
-    RangeReading r;
-    r.t_sample_ns = t;
-    r.range_m = 2.0;
-    r.valid = true;
-    est->add_range(r);
-    Frame f;
-    f.t_exposure_ns = t;
-    f.gray = scene.render(Mat3::Identity(), Vec3(0.01 * k, 0, 0));
-    if (auto o = est->add_frame(f)) {
+    if (auto o = level_frame_over_2m(*est, scene, t, Vec3(0.01 * k, 0, 0))) {
       ++outputs;
       EXPECT_EQ(o->t_ns, t) << "frame " << k << ": the output lags the newest frame";
     }

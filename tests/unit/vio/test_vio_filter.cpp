@@ -3,7 +3,9 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <optional>
 #include <random>
+#include <vector>
 
 #include "vio/engine.hpp"
 #include "vio/msckf.hpp"
@@ -257,6 +259,32 @@ struct Scene {
     s.accel_m_s2 = a_true + Vec3(0, 0, kG);
     return s;
   }
+  /// Track ids of the points (100, 101, ...).
+  [[nodiscard]] std::vector<uint64_t> ids() const {
+    std::vector<uint64_t> out(points.size());
+    for (size_t i = 0; i < out.size(); ++i) out[i] = 100 + i;
+    return out;
+  }
+  /// Propagates `filter` on the exact IMU (from t_imu on) to frame `frame` (frames 50 ms apart
+  /// from kStart), clones it there and returns the noise-free observations of every point;
+  /// nullopt if a point is behind the camera.
+  std::optional<std::vector<Vec2>> advance(MsckfFilter& filter, int64_t& t_imu,
+                                           uint64_t frame) const {
+    const int64_t t_frame = kStart + static_cast<int64_t>(frame - 1) * 50'000'000;
+    std::vector<ImuSample> samples;
+    for (; t_imu <= t_frame; t_imu += 5'000'000) samples.push_back(imu(t_imu));
+    filter.propagate(samples, t_frame);
+    filter.augment(frame);
+    Clone truth;
+    truth.p_world_m = position(static_cast<double>(t_frame - kStart) * 1e-9);
+    std::vector<Vec2> xy;
+    for (const Vec3& p : points) {
+      const auto z = project_point(truth, T_body_cam, p, nullptr, nullptr);
+      if (!z) return std::nullopt;
+      xy.push_back(*z);
+    }
+    return xy;
+  }
 };
 
 TEST(Update, SyntheticSceneCorrectsVelocityWithPlausibleNees) {
@@ -277,25 +305,13 @@ TEST(Update, SyntheticSceneCorrectsVelocityWithPlausibleNees) {
   P.block<3, 3>(kBa, kBa) = Mat3::Identity() * 1e-4;
   filter.initialize(s0, P);
   const double v_err_before = v_error.norm();
-  std::vector<uint64_t> ids(scene.points.size());
-  for (size_t i = 0; i < ids.size(); ++i) ids[i] = 100 + i;
+  const std::vector<uint64_t> ids = scene.ids();
   int64_t t = kStart;
   const uint64_t frames = 10;
   for (uint64_t frame = 1; frame <= frames; ++frame) {
-    const int64_t t_frame = kStart + static_cast<int64_t>(frame - 1) * 50'000'000;
-    std::vector<ImuSample> imu;
-    for (; t <= t_frame; t += 5'000'000) imu.push_back(scene.imu(t));
-    filter.propagate(imu, t_frame);
-    filter.augment(frame);
-    Clone truth;
-    truth.p_world_m = scene.position(static_cast<double>(t_frame - kStart) * 1e-9);
-    std::vector<Vec2> xy;
-    for (const Vec3& p : scene.points) {
-      const auto z = project_point(truth, scene.T_body_cam, p, nullptr, nullptr);
-      ASSERT_TRUE(z.has_value());
-      xy.push_back(*z);
-    }
-    filter.update_features(frame, ids, xy, true);
+    const auto xy = scene.advance(filter, t, frame);
+    ASSERT_TRUE(xy.has_value());
+    filter.update_features(frame, ids, *xy, true);
     EXPECT_EQ(filter.stats().feature_updates, 0);  // nothing finished yet
   }
   // Every track ends at the next frame: one update over all clones.
@@ -332,24 +348,14 @@ TEST(Update, WindowSlidesAndGatesAnOutlierTrack) {
   Mat15 P = Mat15::Identity() * 1e-6;
   P.block<3, 3>(kVel, kVel) = Mat3::Identity() * 0.01;
   filter.initialize(s0, P);
-  std::vector<uint64_t> ids(scene.points.size());
-  for (size_t i = 0; i < ids.size(); ++i) ids[i] = 100 + i;
+  const std::vector<uint64_t> ids = scene.ids();
   int64_t t = kStart;
   for (uint64_t frame = 1; frame <= 12; ++frame) {
-    const int64_t t_frame = kStart + static_cast<int64_t>(frame - 1) * 50'000'000;
-    std::vector<ImuSample> imu;
-    for (; t <= t_frame; t += 5'000'000) imu.push_back(scene.imu(t));
-    filter.propagate(imu, t_frame);
-    filter.augment(frame);
-    Clone truth;
-    truth.p_world_m = scene.position(static_cast<double>(t_frame - kStart) * 1e-9);
-    std::vector<Vec2> xy;
-    for (const Vec3& p : scene.points) {
-      xy.push_back(*project_point(truth, scene.T_body_cam, p, nullptr, nullptr));
-    }
+    auto xy = scene.advance(filter, t, frame);
+    ASSERT_TRUE(xy.has_value());
     // Track 100 slides along the image (a moving object): it must fail the gate.
-    xy[0] += Vec2(0.01 * static_cast<double>(frame), 0.0);
-    filter.update_features(frame, ids, xy, true);
+    (*xy)[0] += Vec2(0.01 * static_cast<double>(frame), 0.0);
+    filter.update_features(frame, ids, *xy, true);
     EXPECT_LE(filter.clones().size(), 5U);
     EXPECT_EQ(filter.covariance().rows(),
               kImuDim + kCloneDim * static_cast<int>(filter.clones().size()));

@@ -10,6 +10,7 @@
 #include <opencv2/imgproc.hpp>
 #include <random>
 #include <set>
+#include <string>
 
 #include "sim/calibration.hpp"
 #include "sim/camera_model.hpp"
@@ -21,6 +22,14 @@ namespace {
 
 using sim::SimOptions;
 using sim::Simulator;
+
+/// Default simulator options for `duration_s` of `trajectory`.
+SimOptions short_run(const std::string& trajectory, double duration_s) {
+  SimOptions o;
+  o.trajectory = trajectory;
+  o.duration_s = duration_s;
+  return o;
+}
 
 Simulator make_sim(const SimOptions& o) {
   auto sim = Simulator::create(o);
@@ -119,9 +128,7 @@ TEST(VioFrontend, TracksMatchTheSimulatorsTrueFlow) {
 }
 
 TEST(VioFrontend, TracksMatchTrueFlowWithoutGyroToo) {
-  SimOptions o;
-  o.trajectory = "straight";
-  o.duration_s = 2.0;
+  const SimOptions o = short_run("straight", 2.0);
   auto sim = make_sim(o);
   FeatureTracker tracker(TrackerOptions{}, sim::calibration_of(o));
   const FlowErrors r = measure(sim, tracker, 40, false);
@@ -132,9 +139,7 @@ TEST(VioFrontend, TracksMatchTrueFlowWithoutGyroToo) {
 }
 
 TEST(VioFrontend, IdsPersistAreUniqueAndNeverReused) {
-  SimOptions o;
-  o.trajectory = "hover";
-  o.duration_s = 2.0;
+  const SimOptions o = short_run("hover", 2.0);
   auto sim = make_sim(o);
   FeatureTracker tracker(TrackerOptions{}, sim::calibration_of(o));
   std::map<uint64_t, int> last_seen;  // id → frame index
@@ -354,9 +359,7 @@ TEST(VioFrontend, UndistortionInvertsTheProjectionModel) {
 }
 
 TEST(VioFrontend, ObservationsAreUndistortedNormalizedRays) {
-  SimOptions o;
-  o.trajectory = "hover";
-  o.duration_s = 1.0;
+  const SimOptions o = short_run("hover", 1.0);
   auto sim = make_sim(o);
   FeatureTracker tracker(TrackerOptions{}, sim::calibration_of(o));
   auto f = sim.next_frame();
@@ -403,9 +406,7 @@ TEST(VioFrontend, GyroPredictionHelpsKltOnAFastYaw) {
 }
 
 TEST(VioFrontend, FeaturesCoverTheImageGrid) {
-  SimOptions o;
-  o.trajectory = "hover";
-  o.duration_s = 1.0;
+  const SimOptions o = short_run("hover", 1.0);
   auto sim = make_sim(o);
   TrackerOptions options;
   FeatureTracker tracker(options, sim::calibration_of(o));
@@ -430,9 +431,7 @@ TEST(VioFrontend, FeaturesCoverTheImageGrid) {
 }
 
 TEST(VioFrontend, LowContrastImagesStillGiveFeatures) {
-  SimOptions o;
-  o.trajectory = "straight";
-  o.duration_s = 1.0;
+  const SimOptions o = short_run("straight", 1.0);
   auto sim = make_sim(o);
   auto f0 = sim.next_frame();
   auto f1 = sim.next_frame();
@@ -459,9 +458,7 @@ TEST(VioFrontend, LowContrastImagesStillGiveFeatures) {
 }
 
 TEST(VioFrontend, BadImagesGiveEmptyFramesAndReset) {
-  SimOptions o;
-  o.trajectory = "hover";
-  o.duration_s = 1.0;
+  const SimOptions o = short_run("hover", 1.0);
   auto sim = make_sim(o);
   FeatureTracker tracker(TrackerOptions{}, sim::calibration_of(o));
   auto f = sim.next_frame();
