@@ -430,6 +430,12 @@ struct DirectRun {
       int status = 0;
       if (::waitpid(pid, &status, WNOHANG) == pid) {
         pid = -1;
+        // What it sent before exiting may still be in the socket: read it to the end.
+        for (int i = 0; i < 1000; ++i) {
+          auto m = channel.receive(10);
+          if (!m || !*m) break;
+          if (seen != nullptr) seen->push_back(**m);
+        }
         return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
       }
       auto m = channel.receive(10);
