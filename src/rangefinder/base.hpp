@@ -5,6 +5,8 @@
 #include <atomic>
 #include <condition_variable>
 #include <cstdint>
+#include <deque>
+#include <limits>
 #include <mutex>
 #include <optional>
 #include <string>
@@ -23,7 +25,19 @@ struct RangeSensorOptions {
   int64_t stale_after_ns{250'000'000};  ///< a reading older than this is reported invalid
   int unhealthy_after_errors{3};        ///< consecutive failures before health goes false
   int reinit_after_errors{5};           ///< consecutive failures before the chip is set up again
+  int noise_window_readings{24};        ///< newest valid readings the noise estimate looks at
+  int noise_min_readings{12};           ///< fewer (within noise_window_max_ns) give no verdict
+  int64_t noise_window_max_ns{2'000'000'000};  ///< older readings are left out of the estimate
+  double noise_limit_m{0.10};         ///< robust noise σ above this (and the fraction) = noisy
+  double noise_limit_fraction{0.03};  ///< …or above this fraction of the range, if larger
+  double noise_clear_ratio{0.7};      ///< noisy clears below this × the limit (hysteresis)
 };
+
+/// Robust noise σ [m] of range readings (t_ns, range_m) in time order: each reading's offset
+/// from the line through its neighbours (so steady climbs and descents are not noise), scaled
+/// to σ and taken as a median (so a step onto a table is not noise either). NaN when fewer than
+/// 3 readings.
+double robust_noise_sigma_m(const std::deque<std::pair<int64_t, double>>& readings);
 
 /// What the frame loop sees: never blocks, never a stale value presented as valid.
 struct RangeStatus {
@@ -35,6 +49,12 @@ struct RangeStatus {
   uint64_t error_count{0};              ///< failed measurements since start
   uint64_t reinit_count{0};             ///< times the device was set up again after failures
   std::string last_error;               ///< message of the newest failure, empty if none
+  double noise_sigma_m{std::numeric_limits<double>::quiet_NaN()};  ///< robust σ, NaN = no verdict
+  double noise_limit_m{0.0};  ///< the limit noise_sigma_m was judged against [m]
+  bool noisy{false};          ///< noise above the limit: readings are reported invalid
+
+  /// Why the readings cannot be used now (noisy, failing, stale, out of range), or empty.
+  [[nodiscard]] std::string problem() const;
 };
 
 /// A rangefinder. Drivers implement init() and measure(); the base runs them on its own thread
@@ -84,6 +104,7 @@ class RangeSensor {
  private:
   void run();
   void record(const Result<std::optional<RangeReading>>& r);
+  void store_locked(const RangeReading& reading);  // newest reading + noise verdict (mutex_ held)
 
   RangeSensorOptions options_;
   double min_m_{0.0};
@@ -96,6 +117,10 @@ class RangeSensor {
   uint64_t errors_{0};
   uint64_t reinits_{0};
   std::string last_error_;
+  std::deque<std::pair<int64_t, double>> recent_valid_;  // (t_sample_ns, range_m), oldest first
+  double noise_sigma_m_{std::numeric_limits<double>::quiet_NaN()};
+  double noise_limit_m_{0.0};
+  bool noisy_{false};
 
   std::mutex run_mutex_;
   std::condition_variable run_cv_;
