@@ -1,5 +1,7 @@
 #include "app/service.hpp"
 
+#include <fmt/format.h>
+#include <fmt/ranges.h>
 #include <systemd/sd-daemon.h>
 
 #include <algorithm>
@@ -9,6 +11,8 @@
 #include <cstdlib>
 #include <limits>
 #include <opencv2/imgproc.hpp>
+#include <string>
+#include <vector>
 
 #include "app/calib_session.hpp"
 #include "app/estimator_registry.hpp"
@@ -203,21 +207,38 @@ struct Service::Impl {
     bool from_companion{false};           // reading is the companion's (we relay it to the FC)
     bool companion_ok{false};             // companion rangefinder healthy and fresh
     bool fc_ok{false};                    // FC relay healthy and fresh
+    // With no valid reading: the companion's newest fresh one, which says it cannot measure
+    // (out of range, noisy, weak return), so the estimator stops holding the last good height.
+    std::optional<RangeReading> companion_invalid;
+    std::string problem;  // why there is no valid reading ("" when there is one)
   };
   RangeNow range_now(int64_t now_ns) const {
     RangeNow r;
+    std::vector<std::string> problems;
     if (src.rangefinder) {
       const auto st = src.rangefinder->latest(now_ns);
       r.companion_ok = st.healthy && st.fresh;
       if (st.fresh && st.reading && st.reading->valid) {
         r.reading = st.reading;
         r.from_companion = true;
+      } else {
+        if (st.fresh && st.reading) r.companion_invalid = st.reading;
+        problems.push_back(st.problem());
       }
     }
     if (fc_range) {
       const auto st = fc_range->latest(now_ns);
       r.fc_ok = st.healthy && st.fresh;
-      if (!r.reading && st.fresh && st.reading && st.reading->valid) r.reading = st.reading;
+      if (!r.reading && st.fresh && st.reading && st.reading->valid) {
+        r.reading = st.reading;
+      } else if (!r.reading) {
+        problems.push_back("FC's " + st.problem());
+      }
+    }
+    if (r.reading) {
+      r.companion_invalid.reset();
+    } else {
+      r.problem = fmt::format("{}", fmt::join(problems, "; "));
     }
     return r;
   }
@@ -708,9 +729,11 @@ void Service::Impl::estimator_loop() {
 void Service::Impl::estimate_one(Frame& frame, int64_t& last_range_fed_ns) {
   const auto ranges = range_now(clock.now_ns());
   const std::optional<RangeReading>& range = ranges.reading;
-  if (range && range->t_sample_ns != last_range_fed_ns) {
-    est->add_range(*range);
-    last_range_fed_ns = range->t_sample_ns;
+  // An invalid reading goes to the estimator too: it is the sensor saying it cannot measure.
+  const std::optional<RangeReading>& fed = range ? range : ranges.companion_invalid;
+  if (fed && fed->t_sample_ns != last_range_fed_ns) {
+    est->add_range(*fed);
+    last_range_fed_ns = fed->t_sample_ns;
   }
   const int64_t now_feed = clock.now_ns();
   if (running_mode.load() == Mode::kOpticalFlowDegraded) {
@@ -932,6 +955,7 @@ health::HealthSnapshot Service::Impl::build_snapshot(int64_t now) const {
   {
     const auto ranges = range_now(now);
     in.rangefinder_healthy = ranges.companion_ok || ranges.fc_ok;
+    in.rangefinder_problem = ranges.problem;
   }
   std::lock_guard lock(state_mutex);
   s.imu_rate_hz =

@@ -48,7 +48,7 @@ class Estimator {
   [[nodiscard]] virtual std::string_view id() const = 0;
   /// Feeds one IMU sample (body frame, local monotonic time).
   virtual void add_imu(const ImuSample& sample) = 0;
-  /// Feeds one rangefinder reading.
+  /// Feeds one rangefinder reading (an invalid one says the sensor cannot measure now).
   virtual void add_range(const RangeReading& reading) = 0;
   /// Feeds a height pick from the scale ladder (rangefinder-free flow).
   virtual void add_scale(const ScalePick& pick, int64_t t_ns) = 0;

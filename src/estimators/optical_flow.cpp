@@ -159,9 +159,15 @@ void FlowEstimatorBase::add_attitude(int64_t t_ns, const Quat& q_world_body) {
 }
 
 void FlowEstimatorBase::add_range(const RangeReading& reading) {
-  if (!reading.valid || !std::isfinite(reading.range_m) || reading.range_m <= 0.0) return;
   if (last_range_ && reading.t_sample_ns < last_range_->t_sample_ns) return;
+  if (!reading.valid || !std::isfinite(reading.range_m) || reading.range_m <= 0.0) {
+    // The sensor says it cannot measure (out of range, noisy): the last good height is held
+    // through a blip, not for the whole silence timeout.
+    if (!range_invalid_since_ns_) range_invalid_since_ns_ = reading.t_sample_ns;
+    return;
+  }
   last_range_ = reading;
+  range_invalid_since_ns_.reset();
 }
 
 void FlowEstimatorBase::add_scale(const ScalePick& pick, int64_t t_ns) {
@@ -174,6 +180,10 @@ FlowEstimatorBase::Height FlowEstimatorBase::height_at(int64_t t_imu_ns) const {
   if (use_rangefinder_) {
     h.source = ScaleSourceKind::kRangefinder;
     if (!last_range_ || t_imu_ns - last_range_->t_sample_ns > options_.range_timeout_ns) return h;
+    if (range_invalid_since_ns_ &&
+        t_imu_ns - *range_invalid_since_ns_ >= options_.range_invalid_hold_ns) {
+      return h;
+    }
     // The beam is along body −z; the flow scale is the distance along the camera's optical axis
     // to the ground: vertical height H = range·cos(beam tilt), then H / cos(axis tilt). For the
     // default mount the two tilts are equal and this is the range itself — which is also what
@@ -442,6 +452,7 @@ void FlowEstimatorBase::reset() {
   pending_.clear();
   window_.reset();
   last_range_.reset();
+  range_invalid_since_ns_.reset();
   last_scale_.reset();
   q_world_body_ = Quat::Identity();
   attitude_init_ = false;

@@ -48,9 +48,10 @@ struct OpticalFlowOptions {
   /// Shortest output window [ns]: ArduPilot's EKF3 drops flow samples closer than 50 ms
   /// (sensorIntervalMin_ms); from_params() sets 0 for PX4/iNav, which accumulate any rate.
   int64_t min_output_spacing_ns{50'000'000};
-  double frame_jitter_allowance{0.03};      ///< frames may run this fraction fast against the floor
-  int flow_quality_min{50};                 ///< config flow_quality_min: below → degraded
-  int64_t range_timeout_ns{500'000'000};    ///< no valid range for this long → stale (degraded)
+  double frame_jitter_allowance{0.03};    ///< frames may run this fraction fast against the floor
+  int flow_quality_min{50};               ///< config flow_quality_min: below → degraded
+  int64_t range_timeout_ns{500'000'000};  ///< no valid range for this long → stale (degraded)
+  int64_t range_invalid_hold_ns{100'000'000};  ///< sensor saying invalid this long → stale now
   int64_t scale_timeout_ns{2'000'000'000};  ///< no-range mode: pick older than this → static rung
   int64_t gyro_wait_ns{70'000'000};         ///< a frame waits this long (frame clock) for late IMU
   int64_t max_frame_gap_ns{250'000'000};    ///< longer gap between frames → processor restarts
@@ -163,6 +164,7 @@ class FlowEstimatorBase : public Estimator {
   std::optional<Window> window_;
 
   std::optional<RangeReading> last_range_;
+  std::optional<int64_t> range_invalid_since_ns_;  // first invalid reading after last_range_
   std::optional<std::pair<ScalePick, int64_t>> last_scale_;
   Quat q_world_body_{Quat::Identity()};
   bool attitude_init_{false};

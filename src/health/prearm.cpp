@@ -49,13 +49,14 @@ PreArmCheck flow_quality(const PreArmInputs& in, const PreArmOptions& o) {
 }
 
 PreArmCheck rangefinder(const PreArmInputs& in, const PreArmOptions& o) {
+  const std::string why = in.rangefinder_problem.empty() ? "" : ": " + in.rangefinder_problem;
   if (!in.rangefinder_healthy)
-    return {"rangefinder", CheckSeverity::kBlocking, "rangefinder not healthy"};
+    return {"rangefinder", CheckSeverity::kBlocking, "rangefinder not healthy" + why};
   if (!in.last_range_ns)
-    return {"rangefinder", CheckSeverity::kBlocking, "no valid range reading yet"};
+    return {"rangefinder", CheckSeverity::kBlocking, "no valid range reading yet" + why};
   if (in.now_ns - *in.last_range_ns > o.rangefinder_stale_ns) {
     return {"rangefinder", CheckSeverity::kBlocking,
-            fmt::format("no valid range for {:.2f} s", age_s(in.now_ns, *in.last_range_ns))};
+            fmt::format("no valid range for {:.2f} s{}", age_s(in.now_ns, *in.last_range_ns), why)};
   }
   return {"rangefinder", CheckSeverity::kOk, "rangefinder healthy and fresh"};
 }

@@ -57,6 +57,7 @@ struct PreArmInputs {
   std::optional<int> flow_quality;                       ///< latest flow quality (0–255)
   bool rangefinder_healthy{false};       ///< driver reports healthy (not just configured)
   std::optional<int64_t> last_range_ns;  ///< time of the latest VALID range reading
+  std::string rangefinder_problem;       ///< why no valid reading now (noisy, out of range…)
   std::optional<ScalePick> scale_pick;   ///< latest scale ladder pick
   std::optional<int64_t> scale_pick_ns;  ///< time of that pick
   bool intrinsics_loaded{false};         ///< a real (non-placeholder) calibration is loaded

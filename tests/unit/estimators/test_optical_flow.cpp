@@ -154,11 +154,16 @@ class Rig {
       r.t_sample_ns = range_t_ns_;
       r.range_m = h_ / (exp_so3(omega_cam * tau) * beam_cam).z();
       r.valid = true;
+      if (range_out_of_reach) {
+        r.range_m = 20.0;  // beyond the sensor: it reports the reading as invalid
+        r.valid = false;
+      }
       est_.add_range(r);
     }
   }
   void skip_range_to(int64_t t_ns) { range_t_ns_ = t_ns; }
   Vec3 gyro_bias_flu{Vec3::Zero()};  // added to every gyro sample [rad/s]
+  bool range_out_of_reach{false};    // range readings arrive, flagged invalid
   [[nodiscard]] int64_t now_ns() const { return t0_ns_ + s_to_ns(frame_ / fps_); }
 
  private:
@@ -492,6 +497,34 @@ TEST(OpticalFlowEstimator, StateMachineInitConvergedDegradedAndBack) {
   EXPECT_EQ(outs.back().extras.count("velocity_x_m_s"), 0u);
   // It comes back: converged again after a few good windows.
   rig.skip_range_to(rig.now_ns() - 20'000'000);
+  outs = rig.run(m, 12);
+  EXPECT_EQ(outs.back().state, EstimatorState::kConverged);
+  EXPECT_NEAR(outs.back().flow->flow_distance_m, 2.0, 1e-9);
+}
+
+TEST(OpticalFlowEstimator, AnOutOfRangeSensorDegradesAfterTheShortHoldNotTheSilenceTimeout) {
+  auto est = make_of(params_for(calibration()));
+  Rig rig(*est, R_body_cam_downward(), 2.0);
+  const Motion m{Vec3::Zero(), Vec3(0.5, 0, 0)};
+  auto outs = rig.run(m, 16);
+  ASSERT_EQ(outs.back().state, EstimatorState::kConverged);
+  // Readings keep coming, each saying "cannot measure": the last good 2 m is held through a
+  // blip (range_invalid_hold_ns, 100 ms), not for the 0.5 s a silent sensor gets.
+  rig.range_out_of_reach = true;
+  const int64_t t_invalid = rig.now_ns();
+  outs = rig.run(m, 15);  // 0.5 s at 30 fps
+  std::optional<int64_t> first_degraded_ns;
+  for (const auto& o : outs) {
+    if (o.state == EstimatorState::kDegraded && !first_degraded_ns) first_degraded_ns = o.t_ns;
+    if (o.t_ns - t_invalid <= 50 * kNsPerMs) {
+      EXPECT_NE(o.state, EstimatorState::kDegraded) << "one invalid reading dropped the height";
+    }
+  }
+  ASSERT_TRUE(first_degraded_ns.has_value()) << "still using a height the sensor disowned";
+  EXPECT_LT(*first_degraded_ns - t_invalid, 300 * kNsPerMs)
+      << "degraded only " << (*first_degraded_ns - t_invalid) / 1'000'000 << " ms after";
+  EXPECT_EQ(outs.back().flow->flow_distance_m, -1.0);
+  rig.range_out_of_reach = false;
   outs = rig.run(m, 12);
   EXPECT_EQ(outs.back().state, EstimatorState::kConverged);
   EXPECT_NEAR(outs.back().flow->flow_distance_m, 2.0, 1e-9);

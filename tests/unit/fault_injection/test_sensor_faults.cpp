@@ -179,36 +179,43 @@ TEST(SensorFaults, RangefinderOutOfRangeThenNoisy) {
   rig.faults.range_override_m = std::numeric_limits<double>::quiet_NaN();
   ASSERT_TRUE(rig.recover(t_back, "rangefinder", "rangefinder back in range"));
 
-  // Noisy: ±0.4 m on every reading around ~1 m of truth. Nothing outside the sensor's limits
-  // goes out, and each DISTANCE_SENSOR is one of the sensor's readings (within the noise).
+  // Noisy: ±0.4 m on every reading (σ ≈ 0.23 m), all inside the sensor's 0.2–8 m. The
+  // rangefinder's noise check calls it noisy: its readings stop reaching the estimator and the
+  // FC, pre-arm names it, the flow runs degraded (heartbeat leaves ACTIVE), and it recovers.
   const int64_t t_noise = rig.clock.now_ns();
   rig.faults.range_noise_m = 0.4;
-  std::this_thread::sleep_for(3s);
+  const auto dn = rig.detect(t_noise, "rangefinder", "noisy");
+  ASSERT_TRUE(Rig::reported_within(dn, "noisy rangefinder (±0.4 m)", 1.5))
+      << "pre-arm never named the noisy rangefinder";
+  std::this_thread::sleep_for(1500ms);
   const int64_t t_noise1 = rig.clock.now_ns();
-  rig.faults.range_noise_m = 0.0;
-  int distances = 0;
+  int distances_before = 0;
+  int distances_after = 0;
   double max_err = 0;
   for (const auto& r : rig.fc().received()) {
     if (r.t_rx_ns < t_noise || r.t_rx_ns > t_noise1) continue;
+    const bool detected = r.t_rx_ns > t_noise + s_to_ns(dn.prearm_s);
     if (const auto* ds = std::get_if<mavlink::DistanceSensor>(&r.msg)) {
-      ++distances;
+      ++(detected ? distances_after : distances_before);
       EXPECT_GE(ds->current_distance_cm, ds->min_distance_cm);
       EXPECT_LE(ds->current_distance_cm, ds->max_distance_cm);
       const auto t = rig.world->truth_at(static_cast<int64_t>(ds->time_boot_ms) * kNsPerMs);
       max_err = std::max(max_err, std::abs(ds->current_distance_cm / 100.0 - t.height_m));
     }
+    if (const auto* f = std::get_if<mavlink::OpticalFlow>(&r.msg); f && detected) {
+      EXPECT_LE(f->ground_distance_m, 0.0f) << "flow carries a distance from a noisy sensor";
+    }
   }
-  h = get_health(rig.port);
   std::printf(
-      "[figure] noisy rangefinder (±0.4 m): %d DISTANCE_SENSOR, max error %.2f m, "
-      "pre-arm rangefinder=%s armable=%s flowQuality=%s\n",
-      distances, max_err, check_of(h, "rangefinder").first.c_str(),
-      h["preArmReport"]["armable"].dump().c_str(), h["flowQuality"].dump().c_str());
-  EXPECT_GT(distances, 10);
+      "[figure] noisy rangefinder (±0.4 m): %d DISTANCE_SENSOR before detection (max error "
+      "%.2f m), %d after\n",
+      distances_before, max_err, distances_after);
+  EXPECT_EQ(distances_after, 0) << "DISTANCE_SENSOR relayed from a sensor known to be noisy";
   EXPECT_LT(max_err, 0.5) << "a distance beyond the sensor's noise reached the FC";
-  EXPECT_EQ(rig.service->running_mode(), Mode::kOpticalFlow);
+  ASSERT_TRUE(get_health(rig.port).is_object()) << "the API died with the noisy rangefinder";
   t_back = rig.clock.now_ns();
-  ASSERT_TRUE(rig.wait_healthy(15s, &h)) << h.dump(2);
+  rig.faults.range_noise_m = 0.0;
+  ASSERT_TRUE(rig.recover(t_back, "rangefinder", "rangefinder noise gone"));
   rig.audit(t_oor, rig.clock.now_ns());
 }
 

@@ -220,6 +220,25 @@ TEST(PreArm, DetailsCarryTheNumbers) {
   EXPECT_EQ(find(evaluate_prearm(in), "rangefinder")->detail, "no valid range for 0.75 s");
 }
 
+TEST(PreArm, RangefinderDetailSaysWhyThereIsNoValidReading) {
+  auto in = all_good("optical_flow");
+  in.rangefinder_healthy = false;
+  in.rangefinder_problem = "rangefinder noisy: σ 0.23 m over its recent readings (limit 0.10 m)";
+  const auto report = evaluate_prearm(in);
+  const auto* c = find(report, "rangefinder");
+  ASSERT_NE(c, nullptr);
+  EXPECT_EQ(c->severity, CheckSeverity::kBlocking);
+  EXPECT_EQ(c->detail,
+            "rangefinder not healthy: rangefinder noisy: σ 0.23 m over its recent "
+            "readings (limit 0.10 m)");
+  in = all_good("optical_flow");
+  in.last_range_ns = in.now_ns - 600'000'000;
+  in.rangefinder_problem = "rangefinder out of range: reads 20.00 m, usable 0.20–8.00 m";
+  EXPECT_EQ(find(evaluate_prearm(in), "rangefinder")->detail,
+            "no valid range for 0.60 s: rangefinder out of range: reads 20.00 m, usable "
+            "0.20–8.00 m");
+}
+
 TEST(PreArm, DetailsNameTheFailedPart) {
   auto in = all_good("optical_flow");
   in.pipeline_running = false;
