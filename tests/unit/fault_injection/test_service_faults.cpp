@@ -2,10 +2,16 @@
 // jumps (TIMESYNC), the disk is full when a calibration is saved, a config reload finds a bad
 // file. The service stays up, keeps what it had, says why, and recovers when the fault clears.
 
+#include <fcntl.h>
 #include <signal.h>
+#include <sys/mount.h>
 #include <sys/resource.h>
+#include <unistd.h>
 
+#include <cerrno>
+#include <cstring>
 #include <fstream>
+#include <functional>
 
 #include "calibration/camchain.hpp"
 #include "core/fs.hpp"
@@ -87,10 +93,11 @@ std::string camchain_text(const SimWorld& world, double timeshift_s) {
 // Disk full, by the kernel's own refusal: RLIMIT_FSIZE makes write() past the limit fail with
 // EFBIG (SIGXFSZ ignored), the way ENOSPC fails it, in the real atomic-write path (no tmpfs and
 // no root needed). The limit is the process's, so the test keeps it short.
-TEST(ServiceFaults, DiskFullWhenSavingCalibrationKeepsTheSavedOne) {
-  Rig rig;
-  ASSERT_TRUE(rig.up());
-  ASSERT_TRUE(wait_for([&] { return get_health(rig.port).is_object(); }, 10s));
+// Saving a calibration while the disk is full: `fill` makes writes fail (and returns false if
+// it could not), `unfill` gives the space back, `os_error` is the errno text the answer must carry.
+void disk_full_keeps_the_saved_calibration(Rig& rig, const std::function<bool()>& fill,
+                                           const std::function<void()>& unfill,
+                                           const char* os_error) {
   httplib::Client c("127.0.0.1", rig.port);
   const httplib::Headers auth{{"Authorization", "Bearer test-token"}};
   // Offsets at or below the world's true one (0): a claimed positive offset the camera does not
@@ -102,23 +109,15 @@ TEST(ServiceFaults, DiskFullWhenSavingCalibrationKeepsTheSavedOne) {
   ASSERT_TRUE(r);
   ASSERT_EQ(r->status, 200) << r->body;
 
-  constexpr rlim_t kLimit = 64;  // bytes: far below a camchain
-  ASSERT_GT(second.size(), kLimit);
-  struct rlimit old_limit {};
-  ASSERT_EQ(::getrlimit(RLIMIT_FSIZE, &old_limit), 0);
-  auto* old_handler = ::signal(SIGXFSZ, SIG_IGN);
-  struct rlimit tiny = old_limit;
-  tiny.rlim_cur = kLimit;
-  ASSERT_EQ(::setrlimit(RLIMIT_FSIZE, &tiny), 0);
+  ASSERT_TRUE(fill());
   auto full = c.Put("/api/v1/calibration/camchain", auth, second, "application/yaml");
   const Status direct = rig.service->upload_camchain(second);
-  ::setrlimit(RLIMIT_FSIZE, &old_limit);
-  ::signal(SIGXFSZ, old_handler);
+  unfill();
 
   ASSERT_TRUE(full) << "the API did not answer with the disk full";
   EXPECT_GE(full->status, 500) << full->body;
-  std::printf("[figure] disk full: HTTP %d %s\n", full->status, full->body.c_str());
-  EXPECT_NE(full->body.find("File too large"), std::string::npos) << full->body;
+  std::printf("[figure] disk full (%s): HTTP %d %s\n", os_error, full->status, full->body.c_str());
+  EXPECT_NE(full->body.find(os_error), std::string::npos) << full->body;
   ASSERT_FALSE(direct);
   EXPECT_NE(direct.error().message.find("camchain"), std::string::npos) << direct.error().message;
   // The saved calibration is intact, still in use, and no temp file is left behind.
@@ -126,7 +125,8 @@ TEST(ServiceFaults, DiskFullWhenSavingCalibrationKeepsTheSavedOne) {
   ASSERT_TRUE(kept);
   EXPECT_EQ(*kept, first);
   EXPECT_NEAR(rig.service->calibration().timeshift_cam_imu_s, -0.002, 1e-9);
-  for (const auto& e : std::filesystem::directory_iterator(rig.dir)) {
+  for (const auto& e :
+       std::filesystem::directory_iterator(rig.service->camchain_path().parent_path())) {
     EXPECT_EQ(e.path().filename().string().find(".camchain.yaml.tmp"), std::string::npos)
         << "temp file left: " << e.path();
   }
@@ -137,6 +137,62 @@ TEST(ServiceFaults, DiskFullWhenSavingCalibrationKeepsTheSavedOne) {
   EXPECT_NEAR(rig.service->calibration().timeshift_cam_imu_s, -0.004, 1e-9);
   const int64_t t = rig.clock.now_ns();
   EXPECT_TRUE(wait_for([&] { return rig.flows_since(t) > 5; }, 15s));
+}
+
+// The file-size limit (RLIMIT_FSIZE → EFBIG): a write refused part-way, on any machine.
+TEST(ServiceFaults, DiskFullWhenSavingCalibrationKeepsTheSavedOne) {
+  Rig rig;
+  ASSERT_TRUE(rig.up());
+  ASSERT_TRUE(wait_for([&] { return get_health(rig.port).is_object(); }, 10s));
+  constexpr rlim_t kLimit = 64;  // bytes: far below a camchain
+  struct rlimit old_limit {};
+  ASSERT_EQ(::getrlimit(RLIMIT_FSIZE, &old_limit), 0);
+  void (*old_handler)(int) = SIG_DFL;
+  disk_full_keeps_the_saved_calibration(
+      rig,
+      [&] {
+        old_handler = ::signal(SIGXFSZ, SIG_IGN);
+        struct rlimit tiny = old_limit;
+        tiny.rlim_cur = kLimit;
+        return ::setrlimit(RLIMIT_FSIZE, &tiny) == 0;
+      },
+      [&] {
+        ::setrlimit(RLIMIT_FSIZE, &old_limit);
+        ::signal(SIGXFSZ, old_handler);
+      },
+      "File too large");
+}
+
+// A filesystem really out of space (ENOSPC): the data dir becomes a 256 KiB tmpfs, filled to
+// the last block. Mounting needs CAP_SYS_ADMIN (root, as in CI's VM); without it there is no
+// way to fill a filesystem safely, and the test says so instead of passing.
+TEST(ServiceFaults, NoSpaceLeftWhenSavingCalibrationKeepsTheSavedOne) {
+  Rig rig;
+  ASSERT_TRUE(rig.up());
+  ASSERT_TRUE(wait_for([&] { return get_health(rig.port).is_object(); }, 10s));
+  const std::filesystem::path data = rig.service->camchain_path().parent_path();
+  if (::mount("tmpfs", data.c_str(), "tmpfs", 0, "size=256k,mode=0755") != 0) {
+    GTEST_SKIP() << "cannot mount a tmpfs on " << data << " (" << std::strerror(errno)
+                 << "): needs CAP_SYS_ADMIN; the EFBIG variant above still runs";
+  }
+  struct Unmount {
+    std::filesystem::path p;
+    ~Unmount() { ::umount2(p.c_str(), MNT_DETACH); }
+  } unmount{data};
+  const auto filler = data / "filler";
+  disk_full_keeps_the_saved_calibration(
+      rig,
+      [&] {
+        const int fd = ::open(filler.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+        if (fd < 0) return false;
+        const std::string block(4096, 'x');
+        while (::write(fd, block.data(), block.size()) > 0) {
+        }
+        const bool full = errno == ENOSPC;
+        ::close(fd);
+        return full;
+      },
+      [&] { std::filesystem::remove(filler); }, "No space left on device");
 }
 
 TEST(ServiceFaults, ConfigReloadWithABadFileKeepsTheOldOne) {
