@@ -151,6 +151,17 @@ TEST(SensorFaults, ImuDropoutAndBurst) {
       << "outputs " << ps.outputs << " published " << ps.published << " stale " << ps.refused_stale
       << " imu " << ps.imu_samples << " frames " << ps.frames_estimated << "\n"
       << get_health(rig.port).dump(2);
+
+  // A dropout long enough for the heartbeat to have to say it too (the 0.5 s one above ends
+  // as the degraded → CRITICAL hysteresis does).
+  ASSERT_TRUE(rig.wait_healthy(30s, &h)) << h.dump(2);
+  const int64_t t_long = rig.clock.now_ns();
+  rig.faults.imu_dropout = true;
+  const auto dl = rig.detect(t_long, "imu", "no IMU sample", 3s);
+  rig.faults.imu_dropout = false;
+  ASSERT_TRUE(Rig::reported_within(dl, "IMU dropout (held until both report it)", 1.5));
+  ASSERT_TRUE(rig.recover(rig.clock.now_ns(), "imu", "long IMU dropout over"));
+  rig.audit(t_long, rig.clock.now_ns());
 }
 
 TEST(SensorFaults, RangefinderOutOfRangeThenNoisy) {
