@@ -24,7 +24,9 @@ namespace {
 class PacedSimCamera final : public capture::CameraSource {
  public:
   PacedSimCamera(capture::SimSourceOptions o, const Clock& clock)
-      : src_(std::move(o)), clock_(clock) {}
+      : shift_ns_(std::max<int64_t>(0, s_to_ns(o.sim.timeshift_cam_imu_s))),
+        src_(std::move(o)),
+        clock_(clock) {}
   [[nodiscard]] std::string name() const override { return src_.name(); }
   Status open() override { return src_.open(); }
   Result<std::optional<Frame>> next(int timeout_ms) override {
@@ -34,11 +36,14 @@ class PacedSimCamera final : public capture::CameraSource {
       if (!*f) return f;
       held_ = std::move(**f);
     }
-    const int64_t wait_ns = held_->t_exposure_ns - clock_.now_ns();
+    // The image shows true (IMU-clock) time t_cam + shift: with a positive shift it cannot be
+    // delivered before then, whatever its stamp says.
+    const int64_t ready_ns = held_->t_exposure_ns + shift_ns_;
+    const int64_t wait_ns = ready_ns - clock_.now_ns();
     if (wait_ns > 0) {
       std::this_thread::sleep_for(
           std::chrono::nanoseconds(std::min<int64_t>(wait_ns, int64_t{timeout_ms} * kNsPerMs)));
-      if (held_->t_exposure_ns > clock_.now_ns()) return std::optional<Frame>{};
+      if (ready_ns > clock_.now_ns()) return std::optional<Frame>{};
     }
     std::optional<Frame> out = std::move(held_);
     held_.reset();
@@ -51,6 +56,7 @@ class PacedSimCamera final : public capture::CameraSource {
   std::vector<ImuSample> imu_until(int64_t t_ns) { return src_.imu_until(t_ns); }
 
  private:
+  int64_t shift_ns_;  // the world's positive camera→IMU timeshift (0 for a negative one)
   capture::SimSource src_;
   const Clock& clock_;
   std::optional<Frame> held_;

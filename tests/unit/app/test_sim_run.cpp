@@ -1,6 +1,9 @@
 #include <gtest/gtest.h>
 
 #include "app/sim_run.hpp"
+#include "app/sim_service.hpp"
+#include "core/config.hpp"
+#include "core/time.hpp"
 
 namespace vn::app {
 namespace {
@@ -58,6 +61,55 @@ TEST(SimRun, BadSimOptionsAreErrors) {
   auto s = run_sim(o, nullptr);
   ASSERT_FALSE(s);
   EXPECT_NE(s.error().message.find("height"), std::string::npos) << s.error().message;
+}
+
+}  // namespace
+}  // namespace vn::app
+
+namespace vn::app {
+namespace {
+
+// Steps a fake clock 1 ms at a time until the simulated camera delivers its first frame; returns
+// how long after its stamp that was [ns].
+int64_t first_delivery_after_stamp_ns(double timeshift_cam_imu_s) {
+  FakeClock clock(10 * kNsPerSec);
+  SimWorldOptions wo;
+  wo.sim.trajectory = "hover";
+  wo.sim.duration_s = 3.0;
+  wo.sim.camera.width = 160;
+  wo.sim.camera.height = 120;
+  wo.sim.camera.fx = wo.sim.camera.fy = 100.0;
+  wo.sim.camera.cx = 79.5;
+  wo.sim.camera.cy = 59.5;
+  wo.sim.timeshift_cam_imu_s = timeshift_cam_imu_s;
+  wo.rangefinder = false;
+  auto world = SimWorld::create(wo, clock);
+  EXPECT_TRUE(world) << (world ? "" : world.error().describe());
+  if (!world) return -1;
+  auto sources = (*world)->sources_factory()(Config{});
+  EXPECT_TRUE(sources) << (sources ? "" : sources.error().describe());
+  if (!sources) return -1;
+  auto& cam = *sources->camera;
+  EXPECT_TRUE(cam.open());
+  for (int ms = 0; ms < 5000; ++ms) {
+    auto f = cam.next(0);
+    EXPECT_TRUE(f) << (f ? "" : f.error().describe());
+    if (!f) return -1;
+    if (*f) return clock.now_ns() - (*f)->t_exposure_ns;
+    clock.advance_ns(kNsPerMs);
+  }
+  return -1;
+}
+
+TEST(SimWorld, AFrameIsDeliveredOnlyOnceWhatItShowsHasHappened) {
+  // Kalibr: the image stamped t_cam shows IMU (true) time t_cam + shift. With +30 ms the frame
+  // exists only 30 ms after its stamp; with −10 ms it exists before, so its stamp is what paces.
+  const int64_t late = first_delivery_after_stamp_ns(0.030);
+  EXPECT_GE(late, 30 * kNsPerMs);
+  EXPECT_LT(late, 31 * kNsPerMs);
+  const int64_t early = first_delivery_after_stamp_ns(-0.010);
+  EXPECT_GE(early, 0);
+  EXPECT_LT(early, kNsPerMs);
 }
 
 }  // namespace
