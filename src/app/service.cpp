@@ -242,6 +242,10 @@ struct Service::Impl {
     }
     return r;
   }
+  void apply_range_noise_limit(const Config& c) {
+    if (src.rangefinder) src.rangefinder->set_noise_limit(c.rangefinder.noise_limit_m);
+    if (fc_range) fc_range->set_noise_limit(c.rangefinder.noise_limit_m);
+  }
   void push_imu(const ImuSample& s) {
     const int64_t now = clock.now_ns();
     // A sample from the future (an FC clock mapped wrongly) would hold back every real one after.
@@ -452,6 +456,7 @@ Status Service::Impl::start() {
     capture2_thread = std::thread([this] { capture_loop(*src.secondary_camera, 1); });
   }
   // 7. rangefinder
+  apply_range_noise_limit(*config);
   if (src.rangefinder) src.rangefinder->start();
 
   // 8. saved calibration (camchain in the data dir; placeholder intrinsics when none)
@@ -1129,6 +1134,7 @@ Status Service::apply_config(const Config& config) {
   }
   if (auto r = impl_->store.replace(config); !r) return r;
   impl_->requested_mode = config.mode;
+  impl_->apply_range_noise_limit(config);
   return ok();
 }
 

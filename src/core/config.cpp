@@ -413,6 +413,11 @@ std::vector<ConfigIssue> validate(const Config& c) {
         {"rangefinder.baud",
          fmt::format("must be a standard rate (9600…4000000), got {}", c.rangefinder.baud)});
   }
+  if (!(c.rangefinder.noise_limit_m >= 0.0 && c.rangefinder.noise_limit_m <= 1.0)) {
+    issues.push_back({"rangefinder.noise_limit_m",
+                      fmt::format("must be in [0, 1] m (0 = no noise check), got {}",
+                                  c.rangefinder.noise_limit_m)});
+  }
   const bool companion_owned = c.rangefinder.topology == RangefinderTopology::kCompanion ||
                                c.rangefinder.topology == RangefinderTopology::kBoth;
   if (companion_owned && (c.rangefinder.driver == RangefinderDriver::kNone ||
@@ -529,11 +534,13 @@ Result<Config> parse_config(std::string_view yaml_text) {
         r.read_camera(cam2, "secondary_camera", *c.secondary_camera);
       }
       if (const auto rf = root["rangefinder"]) {
-        if (r.expect_map(rf, "rangefinder", {"topology", "driver", "device", "baud"})) {
+        if (r.expect_map(rf, "rangefinder",
+                         {"topology", "driver", "device", "baud", "noise_limit_m"})) {
           r.read_enum(rf, "rangefinder", "topology", kTopologyNames, c.rangefinder.topology);
           r.read_enum(rf, "rangefinder", "driver", kDriverNames, c.rangefinder.driver);
           r.read_string(rf, "rangefinder", "device", c.rangefinder.device);
           r.read_number(rf, "rangefinder", "baud", c.rangefinder.baud);
+          r.read_number(rf, "rangefinder", "noise_limit_m", c.rangefinder.noise_limit_m);
         }
       }
       if (const auto fw = root["firmware"]) {
@@ -647,6 +654,7 @@ std::string to_yaml(const Config& c) {
   e << YAML::Key << "driver" << YAML::Value << std::string(to_string(c.rangefinder.driver));
   e << YAML::Key << "device" << YAML::Value << c.rangefinder.device;
   e << YAML::Key << "baud" << YAML::Value << c.rangefinder.baud;
+  e << YAML::Key << "noise_limit_m" << YAML::Value << c.rangefinder.noise_limit_m;
   e << YAML::EndMap;
   e << YAML::Key << "firmware" << YAML::Value << YAML::BeginMap;
   e << YAML::Key << "type" << YAML::Value << std::string(to_string(c.firmware)) << YAML::EndMap;

@@ -76,6 +76,9 @@ struct RangefinderConfig {
   RangefinderDriver driver{RangefinderDriver::kAuto};             ///< companion-side driver
   std::string device{"auto"};  ///< "auto", a serial port (/dev/ttyS0) or an I2C bus (/dev/i2c-1)
   int baud{115200};            ///< serial baud for UART sensors
+  /// Readings whose robust noise σ exceeds this (or 3 % of the range, if larger) are refused
+  /// and the sensor reported noisy [m]; 0 turns the check off.
+  double noise_limit_m{0.10};
 };
 
 /// Send rate of each outgoing stream [Hz]; unset (YAML `auto`) = the firmware's default, see

@@ -90,6 +90,12 @@ void RangeSensor::publish(const RangeReading& reading) {
   store_locked(reading);
 }
 
+void RangeSensor::set_noise_limit(double limit_m) {
+  std::lock_guard lock(mutex_);
+  options_.noise_limit_m = limit_m;
+  if (limit_m <= 0.0) noisy_ = false;
+}
+
 void RangeSensor::store_locked(const RangeReading& reading) {
   latest_ = reading;
   ++readings_;
@@ -107,6 +113,7 @@ void RangeSensor::store_locked(const RangeReading& reading) {
     return;
   }
   noise_sigma_m_ = robust_noise_sigma_m(recent_valid_);
+  if (options_.noise_limit_m <= 0.0) return;  // check off: σ is still reported
   noisy_ = noisy_ ? !(noise_sigma_m_ < options_.noise_clear_ratio * noise_limit_m_)
                   : noise_sigma_m_ > noise_limit_m_;
 }

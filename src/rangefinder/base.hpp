@@ -28,7 +28,7 @@ struct RangeSensorOptions {
   int noise_window_readings{24};        ///< newest valid readings the noise estimate looks at
   int noise_min_readings{12};           ///< fewer (within noise_window_max_ns) give no verdict
   int64_t noise_window_max_ns{2'000'000'000};  ///< older readings are left out of the estimate
-  double noise_limit_m{0.10};         ///< robust noise σ above this (and the fraction) = noisy
+  double noise_limit_m{0.10};  ///< robust noise σ above this (and the fraction) = noisy; 0 = off
   double noise_limit_fraction{0.03};  ///< …or above this fraction of the range, if larger
   double noise_clear_ratio{0.7};      ///< noisy clears below this × the limit (hysteresis)
 };
@@ -80,6 +80,8 @@ class RangeSensor {
   Status step();
   /// The newest reading and health as of `now_ns`. Never blocks on I/O.
   [[nodiscard]] RangeStatus latest(int64_t now_ns) const;
+  /// Sets the noise limit [m] (RangeSensorOptions::noise_limit_m; 0 = no noise check). Thread-safe.
+  void set_noise_limit(double limit_m);
   /// latest() at the injected clock's now.
   [[nodiscard]] RangeStatus latest() const { return latest(clock_.now_ns()); }
 

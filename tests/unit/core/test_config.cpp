@@ -39,7 +39,7 @@ mode: hybrid_of_plus_vio
 camera: {device: /dev/video0, bus: uvc, orientation: forward, width: 1280, height: 720, fps: 60,
          mount_rotation: {roll_deg: 0, pitch_deg: -10, yaw_deg: 90}}
 secondary_camera: {device: /dev/video2, orientation: downward}
-rangefinder: {topology: fc, driver: relay}
+rangefinder: {topology: fc, driver: relay, noise_limit_m: 0.2}
 firmware: {type: px4}
 mavlink: {url: "udp://127.0.0.1:14550", flow_component_id: 158, vio_component_id: 197}
 imu: {source: bmi088_i2c, device: /dev/i2c-1}
@@ -58,6 +58,7 @@ data_dir: /home/pi/vn
   ASSERT_TRUE(r->secondary_camera);
   EXPECT_EQ(r->secondary_camera->device, "/dev/video2");
   EXPECT_EQ(r->rangefinder.topology, RangefinderTopology::kFc);
+  EXPECT_DOUBLE_EQ(r->rangefinder.noise_limit_m, 0.2);
   EXPECT_EQ(r->firmware, Firmware::kPx4);
   EXPECT_EQ(r->mavlink.flow_component_id, 158);
   EXPECT_EQ(r->imu.source, ImuSourceKind::kBmi088I2c);
@@ -72,6 +73,7 @@ TEST(Config, EffectiveYamlRoundTrips) {
   c.camera.fps = 45.5;
   c.camera.mount_rpy_deg = {180.0, 0.0, -90.0};
   c.rangefinder.topology = RangefinderTopology::kNone;
+  c.rangefinder.noise_limit_m = 0.0;
   c.firmware = Firmware::kInav;
   c.mavlink.url = "serial:/dev/ttyS1:115200";
   const std::string text = to_yaml(c);
@@ -81,6 +83,7 @@ TEST(Config, EffectiveYamlRoundTrips) {
   EXPECT_EQ(back->mode, Mode::kOpticalFlowDegraded);
   EXPECT_DOUBLE_EQ(back->camera.fps, 45.5);
   EXPECT_EQ(back->firmware, Firmware::kInav);
+  EXPECT_DOUBLE_EQ(back->rangefinder.noise_limit_m, 0.0);
 }
 
 TEST(Config, InavWithVioIsRejected) {
@@ -189,6 +192,10 @@ TEST(Config, OutOfRangeNumbersAreRejectedNotClamped) {
        "mavlink.flow_component_id: must be in [1, 255], got 300"},
       {"http: {port: 70000}\n", "http.port: must be in [1, 65535], got 70000"},
       {"rangefinder: {baud: 1234}\n", "rangefinder.baud: must be a standard rate"},
+      {"rangefinder: {noise_limit_m: -0.1}\n",
+       "rangefinder.noise_limit_m: must be in [0, 1] m (0 = no noise check), got -0.1"},
+      {"rangefinder: {noise_limit_m: .nan}\n",
+       "rangefinder.noise_limit_m: must be in [0, 1] m (0 = no noise check), got nan"},
   };
   for (const auto& c : cases) {
     const auto msg = error_of(c.yaml);

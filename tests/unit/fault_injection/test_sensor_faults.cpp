@@ -228,6 +228,24 @@ TEST(SensorFaults, RangefinderOutOfRangeThenNoisy) {
   rig.faults.range_noise_m = 0.0;
   ASSERT_TRUE(rig.recover(t_back, "rangefinder", "rangefinder noise gone"));
   rig.audit(t_oor, rig.clock.now_ns());
+
+  // The operator turns the check off (rangefinder.noise_limit_m: 0), live: the same noise now
+  // passes as measured.
+  auto cfg = parse_config(rig.service->config_yaml());
+  ASSERT_TRUE(cfg) << cfg.error().message;
+  cfg->rangefinder.noise_limit_m = 0.0;
+  ASSERT_TRUE(rig.service->apply_config(*cfg));
+  const int64_t t_off = rig.clock.now_ns();
+  rig.faults.range_noise_m = 0.4;
+  std::this_thread::sleep_for(1500ms);
+  h = get_health(rig.port);
+  rig.faults.range_noise_m = 0.0;
+  EXPECT_EQ(check_of(h, "rangefinder").first, "ok") << h.dump(2);
+  int passed = 0;
+  for (const auto& r : rig.fc().received()) {
+    if (r.t_rx_ns > t_off && std::get_if<mavlink::DistanceSensor>(&r.msg)) ++passed;
+  }
+  EXPECT_GT(passed, 10) << "with the noise check off, readings were still refused";
 }
 
 }  // namespace

@@ -96,6 +96,22 @@ TEST(RangeNoise, ANoisySensorIsUnhealthyWithInvalidReadingsAndRecovers) {
   EXPECT_TRUE(st.reading->valid);
 }
 
+TEST(RangeNoise, TheLimitIsSettableAndZeroTurnsTheCheckOff) {
+  NoisyRig rig;
+  rig.extra_noise_m = 0.4;
+  ASSERT_GT(rig.steps_until(100, true), 0);
+  rig.sensor.set_noise_limit(0.0);  // the operator trusts this sensor
+  auto st = rig.sensor.latest();
+  EXPECT_FALSE(st.noisy);
+  EXPECT_TRUE(st.healthy);
+  EXPECT_EQ(rig.steps_until(50, true), -1) << "noisy again with the check off";
+  EXPECT_GT(rig.sensor.latest().noise_sigma_m, 0.1) << "σ is still measured and reported";
+  rig.sensor.set_noise_limit(0.5);  // above σ ≈ 0.23 m
+  EXPECT_EQ(rig.steps_until(50, true), -1);
+  rig.sensor.set_noise_limit(0.1);
+  EXPECT_GT(rig.steps_until(5, true), 0) << "the lower limit was not applied to the next reading";
+}
+
 TEST(RangeNoise, TooFewRecentReadingsGiveNoVerdict) {
   FakeClock clock(0);
   std::mt19937 rng(1);
