@@ -2,6 +2,8 @@
 
 #include <yaml-cpp/yaml.h>
 
+#include <algorithm>
+#include <cctype>
 #include <cmath>
 
 namespace vn::calibration {
@@ -107,6 +109,23 @@ std::string list(const std::vector<double>& v) {
   return s + "]";
 }
 
+// A string as a YAML scalar that reads back as itself: bare when it is a plain absolute topic
+// name (a leading '/' keeps YAML from reading it as null, a bool or a number), else double-quoted
+// (parse_camchain refuses control characters, so only backslash and '"' need escapes).
+std::string yaml_string(const std::string& s) {
+  const bool bare = !s.empty() && s.front() == '/' && std::all_of(s.begin(), s.end(), [](char ch) {
+    return std::isalnum(static_cast<unsigned char>(ch)) != 0 || ch == '/' || ch == '_' ||
+           ch == '~' || ch == '-' || ch == '.';
+  });
+  if (bare) return s;
+  std::string out = "\"";
+  for (char ch : s) {
+    if (ch == '"' || ch == '\\') out += '\\';
+    out += ch;
+  }
+  return out + "\"";
+}
+
 }  // namespace
 
 std::string yaml_float(double v) {
@@ -155,7 +174,7 @@ Result<std::string> write_camchain(const Camchain& chain) {
     out += fmt::format("  distortion_model: {}\n", model_name(k.model));
     out += "  intrinsics: " + list({k.fx, k.fy, k.cx, k.cy}) + "\n";
     out += fmt::format("  resolution: [{}, {}]\n", k.width, k.height);
-    out += fmt::format("  rostopic: {}\n", c.rostopic.empty() ? "/cam0/image_raw" : c.rostopic);
+    out += "  rostopic: " + yaml_string(c.rostopic.empty() ? "/cam0/image_raw" : c.rostopic) + "\n";
     out += "  timeshift_cam_imu: " + yaml_float(k.timeshift_cam_imu_s) + "\n";
   }
   return out;
@@ -266,7 +285,15 @@ Result<Camchain> parse_camchain(std::string_view text, CamchainWarnings* warning
       t_cam_imu.translation() = t.topRightCorner<3, 1>();
       k.T_body_cam = t_cam_imu.inverse(Eigen::Isometry);
       k.timeshift_cam_imu_s = n["timeshift_cam_imu"] ? n["timeshift_cam_imu"].as<double>() : 0.0;
-      if (n["rostopic"]) c.rostopic = n["rostopic"].as<std::string>();
+      if (n["rostopic"]) {
+        c.rostopic = n["rostopic"].as<std::string>();
+        if (std::any_of(c.rostopic.begin(), c.rostopic.end(), [](char ch) {
+              return static_cast<unsigned char>(ch) < 0x20 || ch == 0x7f;
+            })) {
+          return fail(ErrorCode::kInvalidArgument,
+                      "{}.rostopic: contains control characters (not a topic name)", name);
+        }
+      }
       if (n["cam_overlaps"]) {
         for (const auto& o : n["cam_overlaps"]) c.cam_overlaps.push_back(o.as<int>());
       }

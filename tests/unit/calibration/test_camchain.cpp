@@ -116,6 +116,34 @@ TEST(Camchain, RoundTripOursYamlCppAndOpenCvFileStorage) {
   std::filesystem::remove(path);
 }
 
+TEST(Camchain, AnyTopicNameIsWrittenSoItReadsBackAsItself) {
+  // Found by fuzz_camchain_yaml: a topic was written raw, so quotes or ": " in it broke the file.
+  for (const std::string topic : {"/cam0/image_raw", "'''quoted'''", "a: b # c", "~", "null", "1.5",
+                                  "back\\slash \"q\"", "-", "/\xc3\xbc/ok"}) {
+    Camchain chain = sample_chain();
+    chain.cameras[0].rostopic = topic;
+    auto text = write_camchain(chain);
+    ASSERT_TRUE(text);
+    auto back = parse_camchain(*text, nullptr);
+    ASSERT_TRUE(back) << topic << ": " << back.error().message << "\n" << *text;
+    EXPECT_EQ(back->cameras[0].rostopic, topic) << *text;
+  }
+}
+
+TEST(Camchain, ATopicWithControlCharactersIsRefusedByName) {
+  auto text = write_camchain(sample_chain());
+  ASSERT_TRUE(text);
+  std::string bad = *text;
+  const auto at = bad.find("rostopic: ");
+  ASSERT_NE(at, std::string::npos);
+  const auto eol = bad.find('\n', at);
+  bad.replace(at, eol - at, "rostopic: \"/cam0\\x01x\"");
+  auto r = parse_camchain(bad, nullptr);
+  ASSERT_FALSE(r);
+  EXPECT_NE(r.error().message.find("cam0.rostopic: contains control characters"), std::string::npos)
+      << r.error().message;
+}
+
 TEST(Camchain, ReadsKalibrOutputWithExtraKeys) {
   // As Kalibr writes it (EuRoC cam0), with an extra camera.
   const std::string kalibr = R"(cam0:
