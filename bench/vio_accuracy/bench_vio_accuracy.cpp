@@ -29,6 +29,7 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <fstream>
 #include <functional>
 #include <limits>
 #include <memory>
@@ -68,6 +69,7 @@ struct BenchOptions {
   double imu_hz{200.0};                         // IMU rate [Hz]
   bool quick{false};  // 1 seed, every sequence cut to 40 s (smoke test, not the table)
   std::string trajectories{std::string(VN_SOURCE_DIR) + "/../shared/data/trajectories"};
+  std::string trace;  // per-frame CSV of engine vs truth (diagnosis), "" = none
 };
 
 struct Sequence {
@@ -248,6 +250,15 @@ RunResult run_one(const BenchOptions& bo, const Sequence& seq, uint64_t seed) {
   }
   const int64_t shift_ns = vn::s_to_ns(o.timeshift_cam_imu_s);
   const int64_t imu_period_ns = vn::s_to_ns(1.0 / o.imu_rate_hz);
+  std::ofstream trace;
+  if (!bo.trace.empty()) {
+    const std::string path = bo.trace + "_" + seq.id + "_seed" + std::to_string(seed) + ".csv";
+    trace.open(path);
+    trace << "t_s,px,py,pz,vx,vy,vz,ex,ey,ez,evx,evy,evz,feat,used,rej,upd,zupt,"
+             "chi2,starved,state,resets,bgx,bgy,bgz,bax,bay,baz,tbgx,tbgy,tbgz,tbax,tbay,tbaz,"
+             "still,zref\n";
+  }
+  vn::sim::ImuTruthSample last_truth_imu;
   const auto truth0 = sim->truth_at(sim->start_ns());
   DeadReckoning dr(truth0.T_world_body, truth0.v_world_m_s, sim->start_ns());
   std::vector<StampedPose> est;
@@ -265,7 +276,11 @@ RunResult run_one(const BenchOptions& bo, const Sequence& seq, uint64_t seed) {
     last_ns = sf->frame.t_exposure_ns;
     // What a driver would have delivered by the time the frame arrives: IMU a sample past the
     // frame's IMU time, range up to it.
-    const auto imu = sim->imu_until(t_imu + imu_period_ns);
+    std::vector<vn::ImuSample> imu;
+    for (const auto& ts : sim->imu_truth_until(t_imu + imu_period_ns)) {
+      imu.push_back(ts.sample);
+      last_truth_imu = ts;
+    }
     const auto range = seq.range ? sim->range_until(t_imu) : std::vector<vn::RangeReading>{};
     const double c0 = thread_cpu_s();
     for (const auto& s : imu) engine->add_imu(s);
@@ -273,6 +288,31 @@ RunResult run_one(const BenchOptions& bo, const Sequence& seq, uint64_t seed) {
     const auto out = engine->add_frame(sf->frame);
     cpu_s += thread_cpu_s() - c0;
     for (const auto& s : imu) dr.add(s);
+    if (trace.is_open()) {
+      const auto tr = sim->truth_at(t_imu);
+      const auto& st = engine->filter().stats();
+      const Vec3 p = tr.T_world_body.translation();
+      const Vec3 ep = out ? Vec3(out->T_world_body.translation()) : Vec3::Zero();
+      const Vec3 ev = out ? out->v_world_m_s : Vec3::Zero();
+      const Vec3 bg = out ? out->gyro_bias_rad_s : Vec3::Zero();
+      const Vec3 ba = out ? out->accel_bias_m_s2 : Vec3::Zero();
+      char line[1024];
+      std::snprintf(line, sizeof line,
+                    "%.3f,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%d,%d,"
+                    "%d,%d,%d,%.3f,%d,%d,%d,%.5f,%.5f,%.5f,%.4f,%.4f,%.4f,%.5f,%.5f,%.5f,%.4f,%.4f,"
+                    "%.4f,%d,%d\n",
+                    vn::ns_to_s(t_imu - sim->start_ns()), p.x(), p.y(), p.z(), tr.v_world_m_s.x(),
+                    tr.v_world_m_s.y(), tr.v_world_m_s.z(), ep.x(), ep.y(), ep.z(), ev.x(), ev.y(),
+                    ev.z(), out ? out->feature_count : 0, st.features_used, st.features_rejected,
+                    st.feature_updates, st.zupt_updates, st.last_chi2_ratio,
+                    engine->filter().starved_frames(), out ? static_cast<int>(out->state) : -1,
+                    engine->reset_counter(), bg.x(), bg.y(), bg.z(), ba.x(), ba.y(), ba.z(),
+                    last_truth_imu.gyro_bias_rad_s.x(), last_truth_imu.gyro_bias_rad_s.y(),
+                    last_truth_imu.gyro_bias_rad_s.z(), last_truth_imu.accel_bias_m_s2.x(),
+                    last_truth_imu.accel_bias_m_s2.y(), last_truth_imu.accel_bias_m_s2.z(),
+                    out && out->image_still ? 1 : 0, st.zupt_refused);
+      trace << line;
+    }
     if (!out) continue;
     ++res.outputs;
     if (out->state == vn::EstimatorState::kConverged) ++converged;
@@ -430,6 +470,8 @@ int main(int argc, char** argv) {
   app.add_option("--imu-hz", bo.imu_hz, "IMU rate [Hz]")->check(CLI::Range(200.0, 1000.0));
   app.add_flag("--quick", bo.quick, "1 seed, 40 s per sequence (smoke test)");
   app.add_option("--trajectories", bo.trajectories, "folder of real flight trajectories");
+  app.add_option("--trace", bo.trace,
+                 "write a per-frame CSV (engine vs truth) to <trace>_<seq>_seed<N>.csv");
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

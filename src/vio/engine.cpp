@@ -1,7 +1,9 @@
 #include "vio/engine.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <deque>
+#include <unordered_map>
 #include <utility>
 
 namespace vn::vio {
@@ -34,8 +36,15 @@ struct VioEngine::Impl {
   std::vector<ImuSample> since_frame;  // consumed since the previous frame (ZUPT excitation)
   std::vector<uint64_t> ids;           // this frame's feature ids (kept: no per-frame allocation)
   std::vector<Vec2> xy;                // their normalized observations, same order
+  // What the camera saw over the last zupt_span_frames frames (ZUPT image test).
+  struct SeenFrame {
+    Mat3 R_world_cam;
+    std::unordered_map<uint64_t, Vec2> xy;
+  };
+  std::deque<SeenFrame> seen;
   std::optional<RangeReading> last_range;
   uint64_t frame_id{0};
+  int zupt_gate_refusals{0};  // frames in a row whose ZUPT only its chi-square gate refused
   int reset_counter{0};
 
   Impl(const VioOptions& o, const CameraCalibration& c)
@@ -47,6 +56,55 @@ struct VioEngine::Impl {
     tracker.reset();
     filter = MsckfFilter(options.filter, camera.T_body_cam);
     since_frame.clear();
+    seen.clear();
+    zupt_gate_refusals = 0;
+  }
+
+  // Image test of stillness: the median feature motion, rotation removed, against an earlier
+  // frame. One frame's motion cannot tell a hover from a slow drift towards a far scene
+  // (0.3 m/s along the axis at 6 m is < 1 px per frame); half a second can.
+  // Median derotated motion [px] from the frame `back` frames ago to this one; nullopt without
+  // that frame or with too few features seen in both.
+  [[nodiscard]] std::optional<double> span_motion_px(const TrackedFrame& tracked,
+                                                     const Mat3& R_world_cam, size_t back) const {
+    const MsckfOptions& f = options.filter;
+    if (back == 0 || seen.size() < back) return std::nullopt;
+    const SeenFrame& ref = seen[seen.size() - back];
+    const Mat3 R_cur_ref = R_world_cam.transpose() * ref.R_world_cam;
+    std::vector<double> motion_px;
+    motion_px.reserve(tracked.features.size());
+    for (const FeatureObservation& o : tracked.features) {
+      const auto it = ref.xy.find(o.id);
+      if (it == ref.xy.end()) continue;
+      const Vec3 d = R_cur_ref * Vec3(it->second.x(), it->second.y(), 1.0);
+      if (d.z() < 1e-3) continue;
+      motion_px.push_back(f.focal_px * (o.xy_norm - d.head<2>() / d.z()).norm());
+    }
+    if (motion_px.size() < static_cast<size_t>(std::max(1, f.zupt_min_span_features))) {
+      return std::nullopt;
+    }
+    const auto mid = motion_px.begin() + static_cast<std::ptrdiff_t>(motion_px.size() / 2);
+    std::nth_element(motion_px.begin(), mid, motion_px.end());
+    return *mid;
+  }
+
+  // Still over one span, and over two (the stronger test that may force a ZUPT through its
+  // gate); records this frame (the filter's predicted attitude) for the later ones.
+  std::pair<bool, bool> still_over_span(const TrackedFrame& tracked) {
+    const MsckfOptions& f = options.filter;
+    const Mat3 R_world_cam = filter.state().R_world_body * camera.T_body_cam.linear();
+    const auto span = static_cast<size_t>(std::max(1, f.zupt_span_frames));
+    const auto one = span_motion_px(tracked, R_world_cam, span);
+    const auto two = span_motion_px(tracked, R_world_cam, 2 * span);
+    const bool still = one && *one < f.zupt_max_span_disparity_px;
+    const bool long_still = still && two && *two < f.zupt_max_span_disparity_px;
+    SeenFrame cur;
+    cur.R_world_cam = R_world_cam;
+    cur.xy.reserve(tracked.features.size());
+    for (const FeatureObservation& o : tracked.features) cur.xy.emplace(o.id, o.xy_norm);
+    seen.push_back(std::move(cur));
+    while (seen.size() > 2 * span) seen.pop_front();
+    return {still, long_still};
   }
 
   // Static (still) or in-motion initialisation from the IMU window ending at t_ns.
@@ -133,9 +191,16 @@ struct VioEngine::Impl {
       }
     }
     bool zupt = false;
+    const auto [image_still, image_long_still] = still_over_span(tracked);
     if (options.filter.zupt && !tracked.features.empty() && frame_id > 1 &&
-        tracked.mean_parallax_px < options.filter.zupt_max_disparity_px) {
-      zupt = filter.zero_velocity_update(since_frame);
+        tracked.mean_parallax_px < options.filter.zupt_max_disparity_px && image_still) {
+      const bool force =
+          image_long_still && zupt_gate_refusals >= std::max(1, options.filter.zupt_force_after);
+      zupt = filter.zero_velocity_update(since_frame, force);
+      const bool gate_refused = !zupt && filter.stats().zupt_refused == 4;
+      zupt_gate_refusals = gate_refused ? zupt_gate_refusals + 1 : 0;
+    } else {
+      zupt_gate_refusals = 0;
     }
     if (!zupt) filter.augment(frame_id);
     ids.clear();
@@ -151,6 +216,8 @@ struct VioEngine::Impl {
       last_range.reset();
     }
     VioEstimate est = estimate(static_cast<int>(tracked.features.size()));
+    est.zero_velocity = zupt;
+    est.image_still = image_still;
     if (filter.check_divergence() != Divergence::kNone) {
       est.state = EstimatorState::kFailed;
       ++reset_counter;

@@ -30,8 +30,10 @@ struct VioEstimate {
   int feature_count{0};                         ///< features used/tracked in this frame
   int reset_counter{0};                         ///< resets since start
   EstimatorState state{EstimatorState::kInit};  ///< kInit .. kFailed
-  Vec3 gyro_bias_rad_s{Vec3::Zero()};           ///< estimated gyro bias
-  Vec3 accel_bias_m_s2{Vec3::Zero()};           ///< estimated accelerometer bias
+  bool zero_velocity{false};           ///< a zero-velocity update was applied (IMU and image still)
+  bool image_still{false};             ///< the image alone looked still over the ZUPT span
+  Vec3 gyro_bias_rad_s{Vec3::Zero()};  ///< estimated gyro bias
+  Vec3 accel_bias_m_s2{Vec3::Zero()};  ///< estimated accelerometer bias
 };
 
 /// FeatureTracker + MsckfFilter behind the agreed engine API.

@@ -265,6 +265,7 @@ void MsckfFilter::initialize(const ImuState& state, const Mat15& covariance) {
   floor_z_m_.reset();
   stats_ = FilterStats{};
   starved_frames_ = 0;
+  feature_starved_frames_ = 0;
   high_chi2_frames_ = 0;
   range_rejected_in_row_ = 0;
   zupt_this_frame_ = false;
@@ -539,22 +540,40 @@ void MsckfFilter::update_features(uint64_t frame_id, const std::vector<uint64_t>
   if (window_full) marginalize_oldest();
   if (stats_.feature_updates > updates_before || zupt_this_frame_) {
     starved_frames_ = 0;
+    feature_starved_frames_ = 0;
   } else {
     ++starved_frames_;
+    // Plenty of tracks without an update is a hover (no parallax yet), not a blind camera.
+    const bool few = ids.size() < static_cast<size_t>(std::max(0, options_.starved_max_features));
+    feature_starved_frames_ = few ? feature_starved_frames_ + 1 : 0;
   }
   zupt_this_frame_ = false;
 }
 
-bool MsckfFilter::zero_velocity_update(const std::vector<ImuSample>& imu_since_last_frame) {
+bool MsckfFilter::zero_velocity_update(const std::vector<ImuSample>& imu_since_last_frame,
+                                       bool force) {
   if (!initialized_ || imu_since_last_frame.empty()) return false;
   const Vec3 f_gravity_body =
       state_.R_world_body.transpose() * Vec3(0.0, 0.0, options_.gravity_m_s2);
+  Vec3 mean_residual = Vec3::Zero();
   for (const ImuSample& s : imu_since_last_frame) {
-    if ((s.gyro_rad_s - state_.gyro_bias_rad_s).norm() > options_.zupt_max_gyro_rad_s) return false;
-    if ((s.accel_m_s2 - state_.accel_bias_m_s2 - f_gravity_body).norm() >
-        options_.zupt_max_accel_m_s2) {
+    if ((s.gyro_rad_s - state_.gyro_bias_rad_s).norm() > options_.zupt_max_gyro_rad_s) {
+      stats_.zupt_refused = 1;
       return false;
     }
+    const Vec3 residual = s.accel_m_s2 - state_.accel_bias_m_s2 - f_gravity_body;
+    if (residual.norm() > options_.zupt_max_accel_m_s2) {
+      stats_.zupt_refused = 2;
+      return false;
+    }
+    mean_residual += residual;
+  }
+  // A vehicle setting off accelerates gently (0.1-0.3 m/s² while still under 0.1 m/s): the
+  // per-sample gate is sized for noise spikes, the frame mean (noise ~0.01 m/s²) sees the start.
+  mean_residual /= static_cast<double>(imu_since_last_frame.size());
+  if (mean_residual.norm() > options_.zupt_max_mean_accel_m_s2) {
+    stats_.zupt_refused = 3;
+    return false;
   }
   const auto n = P_.rows();
   MatX H = MatX::Zero(3, n);
@@ -563,8 +582,18 @@ bool MsckfFilter::zero_velocity_update(const std::vector<ImuSample>& imu_since_l
   const double var = options_.zupt_velocity_sigma_m_s * options_.zupt_velocity_sigma_m_s;
   const Mat3 S = P_.block<3, 3>(kVel, kVel) + var * Mat3::Identity();
   const double gamma = r.dot(S.ldlt().solve(r));
-  if (!std::isfinite(gamma) || gamma > chi2_95(3) * options_.zupt_chi2_multiplier) return false;
+  if (!std::isfinite(gamma)) return false;
+  if (gamma > chi2_95(3) * options_.zupt_chi2_multiplier) {
+    stats_.zupt_refused = 4;
+    if (!force) return false;
+    // Overconfident velocity (it drifted between updates while its covariance did not grow):
+    // make the error it shows plausible, then let the measurement correct it.
+    const Vec3 rv = r;
+    P_.block<3, 3>(kVel, kVel) += rv * rv.transpose();
+    ++stats_.zupt_forced;
+  }
   ekf_update(H, r, var);
+  stats_.zupt_refused = 0;
   ++stats_.zupt_updates;
   zupt_this_frame_ = true;
   return true;
@@ -657,7 +686,7 @@ Divergence MsckfFilter::check_divergence() const {
   }
   if (state_.v_world_m_s.norm() > options_.diverge_max_speed_m_s) return Divergence::kVelocity;
   if (high_chi2_frames_ >= options_.diverge_chi2_frames) return Divergence::kInnovation;
-  if (starved_frames_ >= options_.diverge_starved_frames) return Divergence::kStarvation;
+  if (feature_starved_frames_ >= options_.diverge_starved_frames) return Divergence::kStarvation;
   return Divergence::kNone;
 }
 

@@ -50,20 +50,27 @@ struct MsckfOptions {
   double zupt_max_disparity_px{1.0};            ///< mean feature motion below this may be still
   double zupt_max_gyro_rad_s{0.08};             ///< bias-corrected rate above this = moving
   double zupt_max_accel_m_s2{0.4};              ///< specific force minus gravity above = moving
-  double zupt_chi2_multiplier{1.0};             ///< gate of the zero-velocity test
-  double zupt_velocity_sigma_m_s{0.02};         ///< sigma of the zero-velocity pseudo-measurement
-  double range_sigma_m{0.03};                   ///< rangefinder noise sigma [m]
-  double range_max_tilt_rad{0.5};               ///< ignore range when tilted more than this
-  double range_max_age_s{0.1};                  ///< range older than this at a frame is unused
-  double range_chi2_multiplier{3.0};            ///< range gate (floor steps, obstacles fail it)
+  double zupt_max_mean_accel_m_s2{0.1};         ///< same, averaged over the frame: starts of motion
+  int zupt_span_frames{10};  ///< image stillness is judged against the frame this many back
+  double zupt_max_span_disparity_px{2.5};  ///< median derotated motion over that span = still
+  int zupt_min_span_features{10};          ///< features seen at both ends of the span needed
+  double zupt_chi2_multiplier{1.0};        ///< gate of the zero-velocity test
+  double zupt_velocity_sigma_m_s{
+      0.05};                 ///< "still" admits a hover's ±5 cm/s (the image test's size)
+  int zupt_force_after{10};  ///< gate refusals in a row, image still for 2 spans: velocity is wrong
+  double range_sigma_m{0.03};                 ///< rangefinder noise sigma [m]
+  double range_max_tilt_rad{0.5};             ///< ignore range when tilted more than this
+  double range_max_age_s{0.1};                ///< range older than this at a frame is unused
+  double range_chi2_multiplier{3.0};          ///< range gate (floor steps, obstacles fail it)
   int range_relearn_after{10};                ///< rejections in a row before the floor is relearnt
   double diverge_max_position_sigma_m{50.0};  ///< position std above this = diverged
   double diverge_max_speed_m_s{30.0};         ///< speed above this = diverged
-  int diverge_starved_frames{40};             ///< frames without any feature update = diverged
-  int degraded_starved_frames{5};             ///< frames without an update before kDegraded
-  double diverge_chi2_ratio{5.0};             ///< mean chi2/gate of candidates above this ...
-  int diverge_chi2_frames{10};                ///< ... for this many updates in a row = diverged
-  int converged_after_updates{30};            ///< feature/ZUPT updates before kConverged
+  int diverge_starved_frames{40};  ///< frames without an update and with few features = diverged
+  int starved_max_features{10};  ///< tracked features below this make an update-less frame starved
+  int degraded_starved_frames{5};   ///< frames without an update before kDegraded
+  double diverge_chi2_ratio{5.0};   ///< mean chi2/gate of candidates above this ...
+  int diverge_chi2_frames{10};      ///< ... for this many updates in a row = diverged
+  int converged_after_updates{30};  ///< feature/ZUPT updates before kConverged
 };
 
 /// Mean of the IMU part of the state; body = IMU frame, world gravity-aligned z up.
@@ -144,10 +151,13 @@ struct FilterStats {
   int features_rejected{0};        ///< features failing triangulation or the gate, last update
   int features_rejected_total{0};  ///< features failing triangulation or the gate since init
   int zupt_updates{0};             ///< zero-velocity updates since init
+  int zupt_forced{0};              ///< of those, applied through a failed gate (force)
   int range_updates{0};            ///< rangefinder updates since init
   int plane_features{0};           ///< features of the last update constrained to the floor
   int range_rejected{0};           ///< rangefinder readings failing the gate since init
   double last_chi2_ratio{0.0};     ///< mean chi2/dof of the last feature update
+  int zupt_refused{0};  ///< why the last ZUPT test failed: 0 applied, 1 gyro, 2 accel sample,
+                        ///< 3 accel frame mean, 4 chi-square gate
 };
 
 /// Why the filter declared itself diverged (empty when it did not).
@@ -173,7 +183,9 @@ class MsckfFilter {
   void update_features(uint64_t frame_id, const std::vector<uint64_t>& ids,
                        const std::vector<Vec2>& xy_norm, bool clone_added);
   /// Zero-velocity pseudo-measurement; returns whether it passed its gate and was applied.
-  bool zero_velocity_update(const std::vector<ImuSample>& imu_since_last_frame);
+  /// With `force`, a gate failure means the filter's velocity is overconfident (the IMU and a
+  /// long still image say rest): its covariance is widened along the residual and it is applied.
+  bool zero_velocity_update(const std::vector<ImuSample>& imu_since_last_frame, bool force = false);
   /// Height over a flat floor from a downward range reading (floor learnt from the first one).
   bool range_update(const RangeReading& reading);
   /// Divergence test after a frame.
@@ -187,8 +199,10 @@ class MsckfFilter {
   [[nodiscard]] const std::deque<Clone>& clones() const { return clones_; }
   /// Counters.
   [[nodiscard]] const FilterStats& stats() const { return stats_; }
-  /// Frames in a row without a feature update.
+  /// Frames in a row without a feature or zero-velocity update.
   [[nodiscard]] int starved_frames() const { return starved_frames_; }
+  /// Of those, frames in a row that also had fewer than starved_max_features tracks (blind).
+  [[nodiscard]] int feature_starved_frames() const { return feature_starved_frames_; }
   /// Applies an error-state correction to the mean (exposed for tests).
   void inject(const VecX& dx);
   /// Generic EKF update with residual r, Jacobian H (rows × dim) and isotropic noise variance.
@@ -218,6 +232,7 @@ class MsckfFilter {
   std::optional<double> floor_z_m_;
   FilterStats stats_;
   int starved_frames_{0};
+  int feature_starved_frames_{0};  // update-less frames in a row that also lacked features
   int high_chi2_frames_{0};
   int range_rejected_in_row_{0};
   bool zupt_this_frame_{false};

@@ -1,0 +1,174 @@
+// Engine-level hover behaviour: when the zero-velocity update may fire (IMU and image both still
+// over a span, not one frame), and that a hover without parallax is not declared divergence.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <optional>
+#include <vector>
+
+#include "vio/engine.hpp"
+#include "vio/msckf.hpp"
+
+namespace vn::vio {
+namespace {
+
+constexpr double kG = 9.81;
+constexpr int64_t kStart = 1'000'000'000;
+constexpr int64_t kFrameNs = 50'000'000;  // 20 Hz camera
+constexpr int64_t kImuNs = 5'000'000;     // 200 Hz IMU
+
+// A level body (identity camera mount: the camera looks along body z = world up) below a
+// textured ceiling 6 m away, moving along world `axis` with speed(t) and acceleration(t).
+struct MovingRig {
+  Vec3 axis{Vec3::UnitZ()};
+  double accel_m_s2{0.0};  // constant acceleration along axis from t = motion_start_s
+  double speed0_m_s{0.0};  // speed along axis at t = 0
+  double motion_start_s{1e9};
+  int64_t t_imu{kStart};
+  std::vector<Vec3> points;
+
+  MovingRig() {
+    // A grid filling the 640×480 view (normalized ±0.8 × ±0.6) at 6 m.
+    for (int i = 0; i < 12; ++i) {
+      for (int j = 0; j < 9; ++j) {
+        points.emplace_back(6.0 * (-0.75 + 0.136 * i), 6.0 * (-0.55 + 0.1375 * j), 6.0);
+      }
+    }
+  }
+  [[nodiscard]] double accel_at(double t_s) const {
+    return t_s >= motion_start_s ? accel_m_s2 : 0.0;
+  }
+  [[nodiscard]] Vec3 position(double t_s) const {
+    const double moving = std::max(0.0, t_s - motion_start_s);
+    return axis * (speed0_m_s * t_s + 0.5 * accel_m_s2 * moving * moving);
+  }
+  void feed_imu(VioEngine& engine, int64_t until_ns) {
+    for (; t_imu <= until_ns; t_imu += kImuNs) {
+      ImuSample s;
+      s.t_sample_ns = t_imu;
+      s.gyro_rad_s = Vec3::Zero();
+      s.accel_m_s2 = Vec3(0, 0, kG) + axis * accel_at(1e-9 * static_cast<double>(t_imu - kStart));
+      engine.add_imu(s);
+    }
+  }
+  [[nodiscard]] TrackedFrame frame(int64_t t_ns) const {
+    TrackedFrame f;
+    f.t_cam_ns = t_ns;
+    const Vec3 c = position(1e-9 * static_cast<double>(t_ns - kStart));
+    const Vec3 c_prev = position(1e-9 * static_cast<double>(t_ns - kFrameNs - kStart));
+    double parallax = 0.0;
+    for (size_t i = 0; i < points.size(); ++i) {
+      const Vec3 d = points[i] - c;
+      const Vec3 d_prev = points[i] - c_prev;
+      FeatureObservation o;
+      o.id = i + 1;
+      o.xy_norm = d.head<2>() / d.z();
+      o.px = Vec2(320 + 400 * o.xy_norm.x(), 240 + 400 * o.xy_norm.y());
+      parallax += 400.0 * (o.xy_norm - d_prev.head<2>() / d_prev.z()).norm();
+      f.features.push_back(o);
+    }
+    f.mean_parallax_px = parallax / static_cast<double>(points.size());
+    return f;
+  }
+};
+
+// Runs the rig for duration_s; returns the engine's ZUPT count over [count_from_s, end].
+int zupts_while(MovingRig& rig, VioEngine& engine, double duration_s, double count_from_s) {
+  int before = -1;
+  for (int64_t t = kStart; t < kStart + static_cast<int64_t>(duration_s * 1e9); t += kFrameNs) {
+    if (before < 0 && t - kStart >= static_cast<int64_t>(count_from_s * 1e9)) {
+      before = engine.filter().stats().zupt_updates;
+    }
+    rig.feed_imu(engine, t);
+    engine.add_tracked(rig.frame(t));
+  }
+  return engine.filter().stats().zupt_updates - std::max(before, 0);
+}
+
+TEST(Zupt, StillCeilingFiresOnceTheSpanIsSeen) {
+  // The control for the two below: the same rig at rest does get zero-velocity updates.
+  auto engine = VioEngine::create(VioOptions{}, CameraCalibration{});
+  ASSERT_TRUE(engine.has_value());
+  MovingRig rig;
+  EXPECT_GT(zupts_while(rig, *engine, 3.0, 1.0), 30);
+  EXPECT_EQ(engine->reset_counter(), 0);
+}
+
+TEST(Zupt, DoesNotFireCruisingAt0p3MetresPerSecondTowardsAFarScene) {
+  // Constant velocity: the IMU reads exactly what it reads at rest, and each frame moves the
+  // features < 1 px (0.3 m/s · 50 ms at 6 m, along the axis). Only half a second of image
+  // motion tells it from a hover.
+  auto engine = VioEngine::create(VioOptions{}, CameraCalibration{});
+  ASSERT_TRUE(engine.has_value());
+  MovingRig rig;
+  rig.speed0_m_s = 0.3;
+  ASSERT_LT(rig.frame(kStart + 10 * kFrameNs).mean_parallax_px,
+            MsckfOptions{}.zupt_max_disparity_px);  // the old one-frame test would pass it
+  EXPECT_EQ(zupts_while(rig, *engine, 3.0, 0.0), 0);
+  // Control: without the span test (one-frame disparity only) the same run is taken for rest.
+  VioOptions one_frame;
+  one_frame.filter.zupt_max_span_disparity_px = 1e9;
+  auto fooled = VioEngine::create(one_frame, CameraCalibration{});
+  ASSERT_TRUE(fooled.has_value());
+  MovingRig again;
+  again.speed0_m_s = 0.3;
+  EXPECT_GT(zupts_while(again, *fooled, 3.0, 0.0), 10);
+}
+
+TEST(Zupt, DoesNotFireCruisingSidewaysAt0p3MetresPerSecond) {
+  auto engine = VioEngine::create(VioOptions{}, CameraCalibration{});
+  ASSERT_TRUE(engine.has_value());
+  MovingRig rig;
+  rig.axis = Vec3::UnitX();
+  rig.speed0_m_s = 0.3;
+  EXPECT_EQ(zupts_while(rig, *engine, 3.0, 0.0), 0);
+}
+
+TEST(Zupt, StopsAsSoonAsTheVehicleSetsOffGently) {
+  // At rest for 2 s, then 0.2 m/s² sideways: within the first frames the image has not moved
+  // and every IMU sample is far below the 0.4 m/s² spike gate, but the frame mean is not.
+  auto engine = VioEngine::create(VioOptions{}, CameraCalibration{});
+  ASSERT_TRUE(engine.has_value());
+  MovingRig rig;
+  rig.axis = Vec3::UnitX();
+  rig.accel_m_s2 = 0.2;
+  rig.motion_start_s = 2.0;
+  EXPECT_EQ(zupts_while(rig, *engine, 3.0, 2.0 + 0.05), 0);
+  EXPECT_GT(engine->filter().stats().zupt_updates, 10);  // the rest before it did use them
+  // Control: with only the per-sample spike gate the start is taken for rest.
+  VioOptions spike_only;
+  spike_only.filter.zupt_max_mean_accel_m_s2 = 1e9;
+  auto fooled = VioEngine::create(spike_only, CameraCalibration{});
+  ASSERT_TRUE(fooled.has_value());
+  MovingRig again = MovingRig{};
+  again.axis = Vec3::UnitX();
+  again.accel_m_s2 = 0.2;
+  again.motion_start_s = 2.0;
+  EXPECT_GT(zupts_while(again, *fooled, 3.0, 2.0 + 0.05), 0);
+}
+
+TEST(Divergence, HoverWithoutParallaxOrZuptIsNotStarvation) {
+  // Plenty of tracked features that cannot be triangulated (no baseline) is a hover: no
+  // update, state degraded, but no reset. A blind camera still resets
+  // (Divergence.StarvationResetsAndCountsAndReinitialises).
+  VioOptions options;
+  options.filter.zupt = false;
+  options.filter.diverge_starved_frames = 10;
+  auto engine = VioEngine::create(options, CameraCalibration{});
+  ASSERT_TRUE(engine.has_value());
+  MovingRig rig;
+  std::optional<VioEstimate> est;
+  for (int64_t t = kStart; t < kStart + 5'000'000'000; t += kFrameNs) {
+    rig.feed_imu(*engine, t);
+    est = engine->add_tracked(rig.frame(t));
+  }
+  ASSERT_TRUE(est.has_value());
+  EXPECT_EQ(engine->reset_counter(), 0);
+  EXPECT_EQ(engine->filter().stats().feature_updates, 0);
+  EXPECT_GT(engine->filter().starved_frames(), 50);
+  EXPECT_EQ(engine->filter().feature_starved_frames(), 0);
+  EXPECT_EQ(est->state, EstimatorState::kDegraded);
+}
+
+}  // namespace
+}  // namespace vn::vio
