@@ -69,7 +69,9 @@ struct BenchOptions {
   double imu_hz{200.0};                         // IMU rate [Hz]
   bool quick{false};  // 1 seed, every sequence cut to 40 s (smoke test, not the table)
   std::string trajectories{std::string(VN_SOURCE_DIR) + "/../shared/data/trajectories"};
-  std::string trace;  // per-frame CSV of engine vs truth (diagnosis), "" = none
+  std::string trace;   // per-frame CSV of engine vs truth (diagnosis), "" = none
+  int max_clones{0};   // engine window override (tuning experiments), 0 = engine default
+  int clone_every{0};  // engine clone spacing override, 0 = engine default
 };
 
 struct Sequence {
@@ -243,7 +245,10 @@ RunResult run_one(const BenchOptions& bo, const Sequence& seq, uint64_t seed) {
     return res;
   }
   const vn::CameraCalibration calib = vn::sim::calibration_of(o);
-  auto engine = vn::vio::VioEngine::create(vn::vio::VioOptions{}, calib);
+  vn::vio::VioOptions vio_options;
+  if (bo.max_clones > 0) vio_options.filter.max_clones = bo.max_clones;
+  if (bo.clone_every > 0) vio_options.filter.clone_every_frames = bo.clone_every;
+  auto engine = vn::vio::VioEngine::create(vio_options, calib);
   if (!engine) {
     res.error = engine.error().message;
     return res;
@@ -470,6 +475,9 @@ int main(int argc, char** argv) {
   app.add_option("--imu-hz", bo.imu_hz, "IMU rate [Hz]")->check(CLI::Range(200.0, 1000.0));
   app.add_flag("--quick", bo.quick, "1 seed, 40 s per sequence (smoke test)");
   app.add_option("--trajectories", bo.trajectories, "folder of real flight trajectories");
+  app.add_option("--max-clones", bo.max_clones, "override the engine's window (0 = default)");
+  app.add_option("--clone-every", bo.clone_every,
+                 "override the engine's clone spacing in frames (0 = default)");
   app.add_option("--trace", bo.trace,
                  "write a per-frame CSV (engine vs truth) to <trace>_<seq>_seed<N>.csv");
   try {

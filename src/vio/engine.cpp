@@ -44,6 +44,7 @@ struct VioEngine::Impl {
   std::deque<SeenFrame> seen;
   std::optional<RangeReading> last_range;
   uint64_t frame_id{0};
+  int frames_since_clone{0};  // frames since the last clone (clone_every_frames)
   int zupt_gate_refusals{0};  // frames in a row whose ZUPT only its chi-square gate refused
   int reset_counter{0};
 
@@ -58,6 +59,7 @@ struct VioEngine::Impl {
     since_frame.clear();
     seen.clear();
     zupt_gate_refusals = 0;
+    frames_since_clone = 0;
   }
 
   // Image test of stillness: the median feature motion, rotation removed, against an earlier
@@ -202,14 +204,21 @@ struct VioEngine::Impl {
     } else {
       zupt_gate_refusals = 0;
     }
-    if (!zupt) filter.augment(frame_id);
+    // The window's time span is what makes scale observable (the IMU's double integral against
+    // the parallax); cloning every Nth frame stretches it at the same cost.
+    bool clone_added = false;
+    if (!zupt && ++frames_since_clone >= std::max(1, options.filter.clone_every_frames)) {
+      filter.augment(frame_id);
+      frames_since_clone = 0;
+      clone_added = true;
+    }
     ids.clear();
     xy.clear();
     for (const FeatureObservation& f : tracked.features) {
       ids.push_back(f.id);
       xy.push_back(f.xy_norm);
     }
-    filter.update_features(frame_id, ids, xy, !zupt);
+    filter.update_features(frame_id, ids, xy, clone_added);
     if (last_range) {
       const double age_s = std::abs(static_cast<double>(t_imu_ns - last_range->t_sample_ns)) * 1e-9;
       if (age_s <= options.filter.range_max_age_s) filter.range_update(*last_range);

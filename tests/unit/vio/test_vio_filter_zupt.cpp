@@ -1,5 +1,6 @@
 // Engine-level hover behaviour: when the zero-velocity update may fire (IMU and image both still
-// over a span, not one frame), and that a hover without parallax is not declared divergence.
+// over a span, not one frame), that a hover without parallax is not declared divergence, and
+// the clone spacing that stretches the window.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -168,6 +169,35 @@ TEST(Divergence, HoverWithoutParallaxOrZuptIsNotStarvation) {
   EXPECT_GT(engine->filter().starved_frames(), 50);
   EXPECT_EQ(engine->filter().feature_starved_frames(), 0);
   EXPECT_EQ(est->state, EstimatorState::kDegraded);
+}
+
+TEST(Window, CloneEveryNthFrameStretchesTheWindowAndStillUpdates) {
+  VioOptions options;
+  options.filter.zupt = false;
+  options.filter.clone_every_frames = 2;
+  auto engine = VioEngine::create(options, CameraCalibration{});
+  ASSERT_TRUE(engine.has_value());
+  MovingRig rig;
+  rig.axis = Vec3::UnitX();
+  rig.accel_m_s2 = 0.5;  // from rest (the still init is right), 1 m/s after 2 s
+  rig.motion_start_s = 1.0;
+  for (int64_t t = kStart; t < kStart + 3'000'000'000; t += kFrameNs) {
+    rig.feed_imu(*engine, t);
+    engine->add_tracked(rig.frame(t));
+  }
+  const auto& clones = engine->filter().clones();
+  ASSERT_EQ(clones.size(), static_cast<size_t>(options.filter.max_clones));
+  for (size_t i = 1; i < clones.size(); ++i) {
+    EXPECT_EQ(clones[i].frame_id - clones[i - 1].frame_id, 2U);
+    EXPECT_EQ(clones[i].t_ns - clones[i - 1].t_ns, 2 * kFrameNs);
+  }
+  EXPECT_EQ(engine->filter().covariance().rows(),
+            kImuDim + kCloneDim * static_cast<int>(clones.size()));
+  // Every track starts together on this grid, so updates come in batches as they leave the
+  // window; they must still come and keep the velocity (1 m/s by now).
+  EXPECT_GE(engine->filter().stats().feature_updates, 2);
+  EXPECT_LT((engine->filter().state().v_world_m_s - Vec3(1.0, 0.0, 0.0)).norm(), 0.05);
+  EXPECT_EQ(engine->reset_counter(), 0);
 }
 
 }  // namespace
