@@ -44,7 +44,8 @@ struct VioEngine::Impl {
   std::deque<SeenFrame> seen;
   std::optional<RangeReading> last_range;
   uint64_t frame_id{0};
-  int frames_since_clone{0};  // frames since the last clone (clone_every_frames)
+  int frames_since_clone{0};            // frames since the last clone (clone_every_frames)
+  double parallax_since_clone_px{0.0};  // summed mean feature motion since the last clone
   int zupt_gate_refusals{0};  // frames in a row whose ZUPT only its chi-square gate refused
   int reset_counter{0};
 
@@ -60,6 +61,7 @@ struct VioEngine::Impl {
     seen.clear();
     zupt_gate_refusals = 0;
     frames_since_clone = 0;
+    parallax_since_clone_px = 0.0;
   }
 
   // Image test of stillness: the median feature motion, rotation removed, against an earlier
@@ -206,10 +208,15 @@ struct VioEngine::Impl {
     }
     // The window's time span is what makes scale observable (the IMU's double integral against
     // the parallax); cloning every Nth frame stretches it at the same cost.
+    // A downward camera low over the floor sees its tracks leave within a few frames: there
+    // the image motion, not the time, says when the next clone is due.
     bool clone_added = false;
-    if (!zupt && ++frames_since_clone >= std::max(1, options.filter.clone_every_frames)) {
+    parallax_since_clone_px += tracked.mean_parallax_px;
+    if (!zupt && (++frames_since_clone >= std::max(1, options.filter.clone_every_frames) ||
+                  parallax_since_clone_px >= options.filter.clone_parallax_px)) {
       filter.augment(frame_id);
       frames_since_clone = 0;
+      parallax_since_clone_px = 0.0;
       clone_added = true;
     }
     ids.clear();

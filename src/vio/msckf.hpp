@@ -23,27 +23,29 @@ struct MsckfOptions {
   double accel_random_walk{3.0e-3};    ///< [m/s^3/sqrt(Hz)] accel bias drift
   double gravity_m_s2{9.81};           ///< gravity magnitude (world -z)
   int max_clones{11};                  ///< sliding window size (cost grows with its square)
-  int clone_every_frames{1};        ///< a clone every N frames: the window spans N× longer (scale)
-  int max_features_per_update{60};  ///< features used per update (bounds real-time cost)
-  int min_track_length{3};          ///< observations needed to triangulate a track
-  double pixel_noise_px{1.0};       ///< feature measurement sigma [px]
-  double focal_px{400.0};           ///< converts pixel noise to normalized (engine: camera fx)
-  double max_triangulation_rms_px{5.0};    ///< tracks whose triangulation fits worse are dropped
-  double min_ray_angle_rad{0.01};          ///< tracks with less parallax are not triangulated
-  double chi2_multiplier{1.0};             ///< scales the 95% chi-square gate (>1 looser)
-  bool ground_plane{true};                 ///< with a range floor, downward tracks lie on it
-  double ground_plane_sigma_m{0.05};       ///< how flat the floor is assumed to be [m]
-  double ground_plane_min_down{0.7};       ///< camera axis·(−world z) needed to use the floor
-  double min_depth_m{0.1};                 ///< triangulated points nearer than this are rejected
-  double max_depth_m{60.0};                ///< farther than this are rejected (no parallax)
-  double init_still_accel_std_m_s2{0.15};  ///< accel std below this over the window = still
-  double init_window_s{0.5};               ///< IMU window averaged for init [s]
-  bool dynamic_init{true};                 ///< allow in-motion init (gravity from accel mean)
-  double init_position_sigma_m{1e-3};      ///< initial position std (world origin is arbitrary)
-  double init_yaw_sigma_rad{1e-3};         ///< initial yaw std (yaw 0 defines the world x axis)
-  double init_velocity_sigma_m_s{0.05};    ///< initial velocity std when still
-  double init_velocity_sigma_moving_m_s{1.0};   ///< initial velocity std for in-motion init
-  double init_attitude_sigma_rad{0.02};         ///< initial roll/pitch std when still
+  int clone_every_frames{3};  ///< a clone every Nth frame: the window spans N× longer (scale)
+  double clone_parallax_px{
+      10.0};  ///< ... or sooner once the image moved this much since (fast low flight)
+  int max_features_per_update{60};       ///< features used per update (bounds real-time cost)
+  int min_track_length{3};               ///< observations needed to triangulate a track
+  double pixel_noise_px{1.0};            ///< feature measurement sigma [px]
+  double focal_px{400.0};                ///< converts pixel noise to normalized (engine: camera fx)
+  double max_triangulation_rms_px{5.0};  ///< tracks whose triangulation fits worse are dropped
+  double min_ray_angle_rad{0.01};        ///< tracks with less parallax are not triangulated
+  double chi2_multiplier{1.0};           ///< scales the 95% chi-square gate (>1 looser)
+  bool ground_plane{true};               ///< with a range floor, downward tracks lie on it
+  double ground_plane_sigma_m{0.05};     ///< how flat the floor is assumed to be [m]
+  double ground_plane_min_down{0.7};     ///< camera axis·(−world z) needed to use the floor
+  double min_depth_m{0.1};               ///< triangulated points nearer than this are rejected
+  double max_depth_m{60.0};              ///< farther than this are rejected (no parallax)
+  double init_still_accel_std_m_s2{0.15};      ///< accel std below this over the window = still
+  double init_window_s{0.5};                   ///< IMU window averaged for init [s]
+  bool dynamic_init{true};                     ///< allow in-motion init (gravity from accel mean)
+  double init_position_sigma_m{1e-3};          ///< initial position std (world origin is arbitrary)
+  double init_yaw_sigma_rad{1e-3};             ///< initial yaw std (yaw 0 defines the world x axis)
+  double init_velocity_sigma_m_s{0.05};        ///< initial velocity std when still
+  double init_velocity_sigma_moving_m_s{1.0};  ///< initial velocity std for in-motion init
+  double init_attitude_sigma_rad{0.02};        ///< initial roll/pitch std when still
   double init_attitude_sigma_moving_rad{0.08};  ///< roll/pitch std in motion (accel not gravity)
   double init_gyro_bias_sigma_rad_s{0.01};      ///< initial gyro bias std
   double init_accel_bias_sigma_m_s2{0.1};       ///< initial accel bias std

@@ -200,5 +200,27 @@ TEST(Window, CloneEveryNthFrameStretchesTheWindowAndStillUpdates) {
   EXPECT_EQ(engine->reset_counter(), 0);
 }
 
+TEST(Window, FastImageMotionClonesSooner) {
+  // 1 m/s sideways at 6 m moves the features ~3.3 px per frame: past a 3 px budget every frame
+  // is a clone even though clone_every_frames asks for every third.
+  VioOptions options;
+  options.filter.zupt = false;
+  options.filter.clone_every_frames = 3;
+  options.filter.clone_parallax_px = 3.0;
+  auto engine = VioEngine::create(options, CameraCalibration{});
+  ASSERT_TRUE(engine.has_value());
+  MovingRig rig;
+  rig.axis = Vec3::UnitX();
+  rig.accel_m_s2 = 0.5;
+  rig.motion_start_s = 1.0;
+  for (int64_t t = kStart; t < kStart + 3'000'000'000; t += kFrameNs) {
+    rig.feed_imu(*engine, t);
+    engine->add_tracked(rig.frame(t));
+  }
+  const auto& clones = engine->filter().clones();
+  ASSERT_GE(clones.size(), 2U);
+  EXPECT_EQ(clones.back().frame_id - clones[clones.size() - 2].frame_id, 1U);
+}
+
 }  // namespace
 }  // namespace vn::vio
