@@ -23,7 +23,7 @@ struct MsckfOptions {
   double accel_random_walk{3.0e-3};    ///< [m/s^3/sqrt(Hz)] accel bias drift
   double gravity_m_s2{9.81};           ///< gravity magnitude (world -z)
   int max_clones{11};                  ///< sliding window size (cost grows with its square)
-  int clone_every_frames{3};  ///< a clone every Nth frame: the window spans N× longer (scale)
+  int clone_every_frames{2};  ///< a clone every Nth frame: the window spans N× longer (scale)
   double clone_parallax_px{
       10.0};  ///< ... or sooner once the image moved this much since (fast low flight)
   int max_features_per_update{60};       ///< features used per update (bounds real-time cost)
