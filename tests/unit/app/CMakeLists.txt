@@ -4,6 +4,7 @@ vn_test(test_app_api THREADED SOURCES test_http_api.cpp test_event_bus.cpp test_
 vn_test(test_dashboard_service THREADED SOURCES test_dashboard_service.cpp DEPS vn_app vn_httplib)
 target_include_directories(test_dashboard_service PRIVATE ${CMAKE_SOURCE_DIR}/tests)
 vn_test(test_sim_run SOURCES test_sim_run.cpp DEPS vn_app)
+target_include_directories(test_sim_run PRIVATE ${CMAKE_SOURCE_DIR}/tests)
 vn_test(test_hardware_sources SOURCES test_hardware_sources.cpp DEPS vn_app)
 target_include_directories(test_hardware_sources PRIVATE ${CMAKE_SOURCE_DIR}/tests)
 vn_test(test_health_socket THREADED SOURCES test_health_socket.cpp DEPS vn_app)

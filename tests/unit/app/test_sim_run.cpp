@@ -4,6 +4,7 @@
 #include "app/sim_service.hpp"
 #include "core/config.hpp"
 #include "core/time.hpp"
+#include "support/small_sim.hpp"
 
 namespace vn::app {
 namespace {
@@ -73,14 +74,8 @@ namespace {
 // how long after its stamp that was [ns].
 int64_t first_delivery_after_stamp_ns(double timeshift_cam_imu_s) {
   FakeClock clock(10 * kNsPerSec);
-  SimWorldOptions wo;
+  SimWorldOptions wo = vn::testing::small_world_options(3.0);
   wo.sim.trajectory = "hover";
-  wo.sim.duration_s = 3.0;
-  wo.sim.camera.width = 160;
-  wo.sim.camera.height = 120;
-  wo.sim.camera.fx = wo.sim.camera.fy = 100.0;
-  wo.sim.camera.cx = 79.5;
-  wo.sim.camera.cy = 59.5;
   wo.sim.timeshift_cam_imu_s = timeshift_cam_imu_s;
   wo.rangefinder = false;
   auto world = SimWorld::create(wo, clock);
