@@ -315,7 +315,7 @@ RunResult run_one(const BenchOptions& bo, const Sequence& seq, uint64_t seed) {
                     last_truth_imu.gyro_bias_rad_s.x(), last_truth_imu.gyro_bias_rad_s.y(),
                     last_truth_imu.gyro_bias_rad_s.z(), last_truth_imu.accel_bias_m_s2.x(),
                     last_truth_imu.accel_bias_m_s2.y(), last_truth_imu.accel_bias_m_s2.z(),
-                    out && out->image_still ? 1 : 0, st.zupt_refused);
+                    out && out->image_still ? 1 : 0, static_cast<int>(st.zupt_refused));
       trace << line;
     }
     if (!out) continue;

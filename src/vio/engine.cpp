@@ -201,7 +201,7 @@ struct VioEngine::Impl {
       const bool force =
           image_long_still && zupt_gate_refusals >= std::max(1, options.filter.zupt_force_after);
       zupt = filter.zero_velocity_update(since_frame, force);
-      const bool gate_refused = !zupt && filter.stats().zupt_refused == 4;
+      const bool gate_refused = !zupt && filter.stats().zupt_refused == ZuptRefusal::kGate;
       zupt_gate_refusals = gate_refused ? zupt_gate_refusals + 1 : 0;
     } else {
       zupt_gate_refusals = 0;

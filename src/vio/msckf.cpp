@@ -558,12 +558,12 @@ bool MsckfFilter::zero_velocity_update(const std::vector<ImuSample>& imu_since_l
   Vec3 mean_residual = Vec3::Zero();
   for (const ImuSample& s : imu_since_last_frame) {
     if ((s.gyro_rad_s - state_.gyro_bias_rad_s).norm() > options_.zupt_max_gyro_rad_s) {
-      stats_.zupt_refused = 1;
+      stats_.zupt_refused = ZuptRefusal::kGyro;
       return false;
     }
     const Vec3 residual = s.accel_m_s2 - state_.accel_bias_m_s2 - f_gravity_body;
     if (residual.norm() > options_.zupt_max_accel_m_s2) {
-      stats_.zupt_refused = 2;
+      stats_.zupt_refused = ZuptRefusal::kAccelSample;
       return false;
     }
     mean_residual += residual;
@@ -572,7 +572,7 @@ bool MsckfFilter::zero_velocity_update(const std::vector<ImuSample>& imu_since_l
   // per-sample gate is sized for noise spikes, the frame mean (noise ~0.01 m/s²) sees the start.
   mean_residual /= static_cast<double>(imu_since_last_frame.size());
   if (mean_residual.norm() > options_.zupt_max_mean_accel_m_s2) {
-    stats_.zupt_refused = 3;
+    stats_.zupt_refused = ZuptRefusal::kAccelMean;
     return false;
   }
   const auto n = P_.rows();
@@ -584,7 +584,7 @@ bool MsckfFilter::zero_velocity_update(const std::vector<ImuSample>& imu_since_l
   const double gamma = r.dot(S.ldlt().solve(r));
   if (!std::isfinite(gamma)) return false;
   if (gamma > chi2_95(3) * options_.zupt_chi2_multiplier) {
-    stats_.zupt_refused = 4;
+    stats_.zupt_refused = ZuptRefusal::kGate;
     if (!force) return false;
     // Overconfident velocity (it drifted between updates while its covariance did not grow):
     // make the error it shows plausible, then let the measurement correct it.
@@ -593,7 +593,7 @@ bool MsckfFilter::zero_velocity_update(const std::vector<ImuSample>& imu_since_l
     ++stats_.zupt_forced;
   }
   ekf_update(H, r, var);
-  stats_.zupt_refused = 0;
+  stats_.zupt_refused = ZuptRefusal::kNone;
   ++stats_.zupt_updates;
   zupt_this_frame_ = true;
   return true;

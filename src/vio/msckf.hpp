@@ -144,6 +144,15 @@ std::optional<Vec3> triangulate(const std::vector<Iso3>& T_world_cam, const std:
                                 double min_ray_angle_rad,
                                 const std::optional<PlanePrior>& plane = std::nullopt);
 
+/// Why the last zero-velocity update was not applied (the numbers are the trace's column).
+enum class ZuptRefusal : int {
+  kNone = 0,         ///< applied (or not tried yet)
+  kGyro = 1,         ///< a gyro sample above zupt_max_gyro_rad_s
+  kAccelSample = 2,  ///< an accelerometer sample above zupt_max_accel_m_s2
+  kAccelMean = 3,    ///< the frame's mean acceleration above zupt_max_mean_accel_m_s2
+  kGate = 4,         ///< the chi-square gate on the velocity
+};
+
 /// 95 % quantile of the chi-square distribution with `dof` degrees of freedom.
 double chi2_95(int dof);
 
@@ -159,8 +168,7 @@ struct FilterStats {
   int plane_features{0};           ///< features of the last update constrained to the floor
   int range_rejected{0};           ///< rangefinder readings failing the gate since init
   double last_chi2_ratio{0.0};     ///< mean chi2/dof of the last feature update
-  int zupt_refused{0};  ///< why the last ZUPT test failed: 0 applied, 1 gyro, 2 accel sample,
-                        ///< 3 accel frame mean, 4 chi-square gate
+  ZuptRefusal zupt_refused{ZuptRefusal::kNone};  ///< why the last ZUPT test failed
 };
 
 /// Why the filter declared itself diverged (empty when it did not).
