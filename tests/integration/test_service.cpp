@@ -97,13 +97,15 @@ TEST(ServiceOnSimulator, FlowToSimulatedFcOverUdpThenRangefinderDies) {
   const int port = service.http_port();
   ASSERT_GT(port, 0);
 
-  // Converged flow with a fresh rangefinder, seen through the API.
+  // Converged flow with a fresh rangefinder, seen through the API. The estimator's state can
+  // turn converged a frame before an output carrying it is published (which is what the
+  // heartbeat's companionState follows), so all three are waited for.
   nlohmann::json h;
   ASSERT_TRUE(wait_for(
       [&] {
         h = get_health(port);
         return h.is_object() && h["estimatorState"] == "converged" &&
-               h["preArmReport"]["armable"] == true;
+               h["preArmReport"]["armable"] == true && h["companionState"] == "active";
       },
       20s))
       << h.dump(2);
