@@ -15,6 +15,8 @@
 //   a       room-scale flight along a real drone path (euroc_V1_01_easy.txt from --trajectories,
 //           default <repo>/../shared/data/trajectories; figure8 if absent), forward camera, room
 //   b       corridor_run (60 m) in a 3 m × 2.5 m × 80 m corridor, forward camera
+//   b_dash  (not in the default list; a diagnostic) the same corridor and weave flown as
+//           corridor_dash: up to speed at a multirotor's 1 m/s², cruise, brake
 //   c       survey: downward camera + rangefinder over the floor, height sweeping 1–5 m
 //   d_fwd   hover_square (take off to 3 m, hover 60 s ±2.5 cm, 10 m square, hover 50 s),
 //           forward camera in a room whose front wall is 6 m ahead of the hover point
@@ -69,9 +71,13 @@ struct BenchOptions {
   double imu_hz{200.0};                         // IMU rate [Hz]
   bool quick{false};  // 1 seed, every sequence cut to 40 s (smoke test, not the table)
   std::string trajectories{std::string(VN_SOURCE_DIR) + "/../shared/data/trajectories"};
-  std::string trace;   // per-frame CSV of engine vs truth (diagnosis), "" = none
-  int max_clones{0};   // engine window override (tuning experiments), 0 = engine default
-  int clone_every{0};  // engine clone spacing override, 0 = engine default
+  std::string trace;           // per-frame CSV of engine vs truth (diagnosis), "" = none
+  int max_clones{0};           // engine window override (tuning experiments), 0 = engine default
+  int clone_every{0};          // engine clone spacing override, 0 = engine default
+  double pixel_noise_px{0.0};  // engine feature sigma override [px], 0 = engine default
+  double zupt_quantile{-1.0};  // engine ZUPT image-test quantile override, < 0 = engine default
+  int zupt_span{0};            // engine ZUPT image-test span override [frames], 0 = default
+  double still_bg_sigma{0.0};  // engine gyro-bias std after a still init override, 0 = default
 };
 
 struct Sequence {
@@ -185,6 +191,17 @@ std::vector<Sequence> make_suite(const BenchOptions& bo) {
          p.speed_m_s = o.speed_m_s;
          o.duration_s = vn::sim::builtin_trajectory_end_s(o.trajectory, p);
        }});
+  s.push_back({"b_dash", "corridor as b, run at a multirotor's 1 m/s2 (diagnostic)", false, false,
+               [](SimOptions& o) {
+                 o.T_body_cam = vn::sim::forward_T_body_cam();
+                 o.scene.kind = "corridor";
+                 o.trajectory = "corridor_dash";
+                 o.height_m = 1.3;
+                 o.speed_m_s = 1.5;
+                 vn::sim::TrajectoryParams p;
+                 p.speed_m_s = o.speed_m_s;
+                 o.duration_s = vn::sim::builtin_trajectory_end_s(o.trajectory, p);
+               }});
   s.push_back(
       {"c", "floor, downward camera + range, figure8 at 1-5 m", false, true, [](SimOptions& o) {
          o.trajectory = "survey";
@@ -248,6 +265,12 @@ RunResult run_one(const BenchOptions& bo, const Sequence& seq, uint64_t seed) {
   vn::vio::VioOptions vio_options;
   if (bo.max_clones > 0) vio_options.filter.max_clones = bo.max_clones;
   if (bo.clone_every > 0) vio_options.filter.clone_every_frames = bo.clone_every;
+  if (bo.pixel_noise_px > 0.0) vio_options.filter.pixel_noise_px = bo.pixel_noise_px;
+  if (bo.zupt_quantile >= 0.0) vio_options.filter.zupt_span_quantile = bo.zupt_quantile;
+  if (bo.zupt_span > 0) vio_options.filter.zupt_span_frames = bo.zupt_span;
+  if (bo.still_bg_sigma > 0.0) {
+    vio_options.filter.init_still_gyro_bias_sigma_rad_s = bo.still_bg_sigma;
+  }
   auto engine = vn::vio::VioEngine::create(vio_options, calib);
   if (!engine) {
     res.error = engine.error().message;
@@ -468,7 +491,8 @@ int main(int argc, char** argv) {
   CLI::App app{"VIO accuracy suite on simulated sequences (issue 11)"};
   app.allow_extras();  // --benchmark_* go to Google Benchmark
   app.add_option("--seeds", bo.seeds, "seeds per sequence")->check(CLI::Range(1, 100));
-  app.add_option("--sequences", bo.sequences, "comma-separated: a,b,c,d_fwd,d_down (d = both)");
+  app.add_option("--sequences", bo.sequences,
+                 "comma-separated: a,b,c,d_fwd,d_down (d = both), b_dash");
   app.add_option("--width", bo.width, "image width [px]")->check(CLI::Range(64, 4096));
   app.add_option("--height", bo.height, "image height [px]")->check(CLI::Range(48, 4096));
   app.add_option("--camera-hz", bo.camera_hz, "camera rate [Hz]")->check(CLI::Range(1.0, 240.0));
@@ -476,6 +500,14 @@ int main(int argc, char** argv) {
   app.add_flag("--quick", bo.quick, "1 seed, 40 s per sequence (smoke test)");
   app.add_option("--trajectories", bo.trajectories, "folder of real flight trajectories");
   app.add_option("--max-clones", bo.max_clones, "override the engine's window (0 = default)");
+  app.add_option("--pixel-noise", bo.pixel_noise_px,
+                 "override the engine's feature sigma [px] (0 = default)");
+  app.add_option("--zupt-quantile", bo.zupt_quantile,
+                 "override the engine's ZUPT image-test quantile (< 0 = default)");
+  app.add_option("--still-bg-sigma", bo.still_bg_sigma,
+                 "override the engine's gyro-bias std after a still init [rad/s] (0 = default)");
+  app.add_option("--zupt-span", bo.zupt_span,
+                 "override the engine's ZUPT image-test span [frames] (0 = default)");
   app.add_option("--clone-every", bo.clone_every,
                  "override the engine's clone spacing in frames (0 = default)");
   app.add_option("--trace", bo.trace,
@@ -510,7 +542,7 @@ int main(int argc, char** argv) {
   for (const auto& w : wanted) {
     auto it = std::find_if(all.begin(), all.end(), [&](const Sequence& s) { return s.id == w; });
     if (it == all.end()) {
-      std::fprintf(stderr, "--sequences: unknown '%s' (a,b,c,d,d_fwd,d_down)\n", w.c_str());
+      std::fprintf(stderr, "--sequences: unknown '%s' (a,b,c,d,d_fwd,d_down,b_dash)\n", w.c_str());
       return 2;
     }
     suite.push_back(*it);

@@ -238,37 +238,92 @@ Plan hover_square_plan(const TrajectoryParams& p) {
 
 constexpr double kCorridorRun_m = 60.0;
 
+// The corridor runs' weave as functions of the distance run x (so the body is still whenever
+// x is): ±0.4 m lateral, ±0.15 m vertical, ±0.12 rad of yaw.
+constexpr double kTwoPi = 2.0 * std::numbers::pi;
+constexpr double kWeaveKy = kTwoPi / 15.0;
+constexpr double kWeaveKz = kTwoPi / 23.0;
+constexpr double kWeaveKyaw = kTwoPi / 19.0;
+Pva corridor_weave(double h, double x, double vx, double ax) {
+  Pva s;
+  const double ky = kWeaveKy;
+  const double kz = kWeaveKz;
+  s.p = Vec3(x, 0.4 * std::sin(ky * x), h + 0.15 * std::sin(kz * x));
+  s.v = Vec3(vx, 0.4 * ky * std::cos(ky * x) * vx, 0.15 * kz * std::cos(kz * x) * vx);
+  s.a = Vec3(ax, 0.4 * ky * (std::cos(ky * x) * ax - ky * std::sin(ky * x) * vx * vx),
+             0.15 * kz * (std::cos(kz * x) * ax - kz * std::sin(kz * x) * vx * vx));
+  return s;
+}
+double corridor_yaw(double x) {
+  return 0.12 * std::sin(kWeaveKyaw * x);
+}
+
 Plan corridor_run_plan(const TrajectoryParams& p) {
   const double speed = std::max(p.speed_m_s, 0.1);
   const double duration = kProfilePeakRate * kCorridorRun_m / speed;
   const double h = p.height_m;
-  // Weave as functions of the distance run x, so the body is still whenever x is.
-  constexpr double kTwoPi = 2.0 * std::numbers::pi;
-  const double ky = kTwoPi / 15.0;
-  const double kz = kTwoPi / 23.0;
-  const double kyaw = kTwoPi / 19.0;
-  PvaFn pva = [duration, h, ky, kz](double t) {
+  PvaFn pva = [duration, h](double t) {
     const Profile f = rest_to_rest(t, 3.0, duration);
-    const double x = kCorridorRun_m * f.f;
-    const double vx = kCorridorRun_m * f.df;
-    const double ax = kCorridorRun_m * f.ddf;
-    Pva s;
-    s.p = Vec3(x, 0.4 * std::sin(ky * x), h + 0.15 * std::sin(kz * x));
-    s.v = Vec3(vx, 0.4 * ky * std::cos(ky * x) * vx, 0.15 * kz * std::cos(kz * x) * vx);
-    s.a = Vec3(ax, 0.4 * ky * (std::cos(ky * x) * ax - ky * std::sin(ky * x) * vx * vx),
-               0.15 * kz * (std::cos(kz * x) * ax - kz * std::sin(kz * x) * vx * vx));
-    return s;
+    return corridor_weave(h, kCorridorRun_m * f.f, kCorridorRun_m * f.df, kCorridorRun_m * f.ddf);
   };
-  YawFn yaw = [duration, kyaw](double t) {
-    return 0.12 * std::sin(kyaw * kCorridorRun_m * rest_to_rest(t, 3.0, duration).f);
+  YawFn yaw = [duration](double t) {
+    return corridor_yaw(kCorridorRun_m * rest_to_rest(t, 3.0, duration).f);
   };
   return {pva, yaw, 3.0 + duration + 2.0};
 }
 
+// Distance along a C3 speed ramp 0 → 1 over unit time: ∫ f = 7u⁵ − 14u⁶ + 10u⁷ − 2.5u⁸.
+double ramp_distance(double u) {
+  u = std::clamp(u, 0.0, 1.0);
+  const double u5 = std::pow(u, 5.0);
+  return u5 * (7.0 - 14.0 * u + 10.0 * u * u - 2.5 * u * u * u);
+}
+
+constexpr double kDashPeakAccel_m_s2 = 1.0;  // a multirotor's waypoint acceleration, gentle end
+
+// corridor_dash: the corridor run flown as a multirotor flies it: up to speed in a few
+// seconds (peak 1 m/s²), cruise, brake; the same weave.
+Plan corridor_dash_plan(const TrajectoryParams& p) {
+  const double v = std::max(p.speed_m_s, 0.1);
+  const double ramp_s = kProfilePeakRate * v / kDashPeakAccel_m_s2;
+  const double cruise_s = std::max(0.0, kCorridorRun_m / v - ramp_s);
+  const double t_go = 3.0;
+  const double t_brake = t_go + ramp_s + cruise_s;
+  const double h = p.height_m;
+  // Each ramp covers v·ramp_s/2: the speed profile is symmetric about its middle.
+  auto along = [=](double t) {
+    double x = 0.0;
+    double vx = 0.0;
+    double ax = 0.0;
+    if (t <= t_go + ramp_s) {
+      const Profile f = rest_to_rest(t, t_go, ramp_s);
+      x = v * ramp_s * ramp_distance((t - t_go) / ramp_s);
+      vx = v * f.f;
+      ax = v * f.df;
+    } else if (t <= t_brake) {
+      x = 0.5 * v * ramp_s + v * (t - t_go - ramp_s);
+      vx = v;
+    } else {
+      const Profile f = rest_to_rest(t, t_brake, ramp_s);
+      const double u = std::min(1.0, (t - t_brake) / ramp_s);
+      x = 0.5 * v * ramp_s + v * cruise_s + v * ramp_s * (0.5 - ramp_distance(1.0 - u));
+      vx = v * (1.0 - f.f);
+      ax = -v * f.df;
+    }
+    return std::array<double, 3>{x, vx, ax};
+  };
+  PvaFn pva = [along, h](double t) {
+    const auto [x, vx, ax] = along(t);
+    return corridor_weave(h, x, vx, ax);
+  };
+  YawFn yaw = [along](double t) { return corridor_yaw(along(t)[0]); };
+  return {pva, yaw, t_brake + ramp_s + 2.0};
+}
+
 // The names make_builtin_trajectory accepts, in the order its error lists them.
-constexpr std::array<std::string_view, 8> kBuiltinNames{"hover",        "straight",    "figure8",
-                                                        "survey",       "yaw_spin",    "aggressive",
-                                                        "hover_square", "corridor_run"};
+constexpr std::array<std::string_view, 9> kBuiltinNames{
+    "hover",      "straight",     "figure8",      "survey",       "yaw_spin",
+    "aggressive", "hover_square", "corridor_run", "corridor_dash"};
 
 tl::unexpected<Error> unknown_trajectory(const std::string& name) {
   return fail(ErrorCode::kInvalidArgument, "trajectory: unknown '{}' ({}|file:<path>)", name,
@@ -293,13 +348,14 @@ Result<std::shared_ptr<const Trajectory>> make_builtin_trajectory(const std::str
   SineCurve c;
   c.offset = Vec3(0, 0, h);
   YawFn yaw = [](double) { return 0.0; };
-  if (name == "hover_square" || name == "corridor_run") {
+  if (name == "hover_square" || name == "corridor_run" || name == "corridor_dash") {
     if (!(speed >= 0.1)) {
       return fail(ErrorCode::kOutOfRange, "speed_m_s: {} needs at least 0.1 m/s, got {}", name,
                   speed);
     }
-    const Plan plan =
-        name == "hover_square" ? hover_square_plan(params) : corridor_run_plan(params);
+    const Plan plan = name == "hover_square"   ? hover_square_plan(params)
+                      : name == "corridor_run" ? corridor_run_plan(params)
+                                               : corridor_dash_plan(params);
     return std::shared_ptr<const Trajectory>(
         std::make_shared<PlannedTrajectory>(plan.pva, plan.yaw));
   }
@@ -365,6 +421,7 @@ Result<std::shared_ptr<const Trajectory>> make_builtin_trajectory(const std::str
 double builtin_trajectory_end_s(const std::string& name, const TrajectoryParams& params) {
   if (name == "hover_square") return hover_square_plan(params).end_s;
   if (name == "corridor_run") return corridor_run_plan(params).end_s;
+  if (name == "corridor_dash") return corridor_dash_plan(params).end_s;
   return 0.0;
 }
 

@@ -57,7 +57,7 @@ class Trajectory {
 Mat3 tilt_attitude(const Vec3& accel_world, double yaw_rad);
 
 /// A named built-in trajectory: hover, straight, figure8, survey, yaw_spin, aggressive,
-/// hover_square, corridor_run.
+/// hover_square, corridor_run, corridor_dash.
 ///
 /// survey: figure8's horizontal path and yaw while the height sweeps from h/3 up to 5h/3 and back
 /// (h = height_m; 1–5 m for 3 m) with a 63 s period, starting at the bottom.
@@ -67,14 +67,16 @@ Mat3 tilt_attitude(const Vec3& accel_world, double yaw_rad);
 /// rest-to-rest move peaking at speed_m_s), hover 50 s at (0, 0), heading +x throughout.
 /// corridor_run: 3 s at rest at (0, 0, height_m), then a 60 m rest-to-rest run along +x peaking
 /// at speed_m_s with a ±0.4 m lateral / ±0.15 m vertical weave and ±0.12 rad of yaw, then rest.
+/// corridor_dash: the same 60 m and weave flown as a multirotor flies it: a C3 speed ramp to
+/// speed_m_s at ≤ 1 m/s², cruise, the mirrored ramp to rest.
 Result<std::shared_ptr<const Trajectory>> make_builtin_trajectory(const std::string& name,
                                                                   const TrajectoryParams& params);
 
 /// Ok for a built-in name or file:<path>; else the error lists the accepted names.
 Status validate_trajectory_name(const std::string& name);
 
-/// Time [s] at which hover_square's final 50 s hover ends / corridor_run comes to rest (plus
-/// 2 s); 0 for the other (open-ended) built-ins.
+/// Time [s] at which hover_square's final 50 s hover ends / corridor_run or corridor_dash comes
+/// to rest (plus 2 s); 0 for the other (open-ended) built-ins.
 double builtin_trajectory_end_s(const std::string& name, const TrajectoryParams& params);
 
 /// Length [m] of the horizontal square flown by hover_square (for reports).

@@ -64,11 +64,13 @@ struct VioEngine::Impl {
     parallax_since_clone_px = 0.0;
   }
 
-  // Image test of stillness: the median feature motion, rotation removed, against an earlier
-  // frame. One frame's motion cannot tell a hover from a slow drift towards a far scene
-  // (0.3 m/s along the axis at 6 m is < 1 px per frame); half a second can.
-  // Median derotated motion [px] from the frame `back` frames ago to this one; nullopt without
-  // that frame or with too few features seen in both.
+  // Image test of stillness: the feature motion, rotation removed, against an earlier frame.
+  // One frame's motion cannot tell a hover from a slow drift towards a far scene (0.3 m/s
+  // along the axis at 6 m is < 1 px per frame); half a second can. A high quantile, not the
+  // median: down a corridor most features sit at its far end and only the near walls show a
+  // creep.
+  // The zupt_span_quantile of the derotated motions [px] from the frame `back` frames ago to
+  // this one; nullopt without that frame or with too few features seen in both.
   [[nodiscard]] std::optional<double> span_motion_px(const TrackedFrame& tracked,
                                                      const Mat3& R_world_cam, size_t back) const {
     const MsckfOptions& f = options.filter;
@@ -87,9 +89,12 @@ struct VioEngine::Impl {
     if (motion_px.size() < static_cast<size_t>(std::max(1, f.zupt_min_span_features))) {
       return std::nullopt;
     }
-    const auto mid = motion_px.begin() + static_cast<std::ptrdiff_t>(motion_px.size() / 2);
-    std::nth_element(motion_px.begin(), mid, motion_px.end());
-    return *mid;
+    const double q = std::clamp(f.zupt_span_quantile, 0.0, 1.0);
+    const auto k = std::min(motion_px.size() - 1,
+                            static_cast<size_t>(q * static_cast<double>(motion_px.size())));
+    const auto at = motion_px.begin() + static_cast<std::ptrdiff_t>(k);
+    std::nth_element(motion_px.begin(), at, motion_px.end());
+    return *at;
   }
 
   // Still over one span, and over two (the stronger test that may force a ZUPT through its
@@ -147,7 +152,7 @@ struct VioEngine::Impl {
     Mat15 P = Mat15::Zero();
     const double att = still ? f.init_attitude_sigma_rad : f.init_attitude_sigma_moving_rad;
     const double vel = still ? f.init_velocity_sigma_m_s : f.init_velocity_sigma_moving_m_s;
-    const double bg = still ? f.init_gyro_bias_sigma_rad_s * 0.3 : f.init_gyro_bias_sigma_rad_s;
+    const double bg = still ? f.init_still_gyro_bias_sigma_rad_s : f.init_gyro_bias_sigma_rad_s;
     P.block<3, 3>(kTheta, kTheta).diagonal() << att * att, att * att,
         f.init_yaw_sigma_rad * f.init_yaw_sigma_rad;
     P.block<3, 3>(kPos, kPos) =

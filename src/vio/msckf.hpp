@@ -46,18 +46,20 @@ struct MsckfOptions {
   double init_velocity_sigma_m_s{0.05};        ///< initial velocity std when still
   double init_velocity_sigma_moving_m_s{1.0};  ///< initial velocity std for in-motion init
   double init_attitude_sigma_rad{0.02};        ///< initial roll/pitch std when still
-  double init_attitude_sigma_moving_rad{0.08};  ///< roll/pitch std in motion (accel not gravity)
-  double init_gyro_bias_sigma_rad_s{0.01};      ///< initial gyro bias std
-  double init_accel_bias_sigma_m_s2{0.1};       ///< initial accel bias std
-  bool zupt{true};                              ///< zero-velocity update in a hover/rest
-  double zupt_max_disparity_px{1.0};            ///< mean feature motion below this may be still
-  double zupt_max_gyro_rad_s{0.08};             ///< bias-corrected rate above this = moving
-  double zupt_max_accel_m_s2{0.4};              ///< specific force minus gravity above = moving
-  double zupt_max_mean_accel_m_s2{0.1};         ///< same, averaged over the frame: starts of motion
+  double init_attitude_sigma_moving_rad{0.08};     ///< roll/pitch std in motion (accel not gravity)
+  double init_gyro_bias_sigma_rad_s{0.01};         ///< initial gyro bias std (in-motion init)
+  double init_still_gyro_bias_sigma_rad_s{0.003};  ///< same, still init (mean rate = bias)
+  double init_accel_bias_sigma_m_s2{0.1};          ///< initial accel bias std
+  bool zupt{true};                                 ///< zero-velocity update in a hover/rest
+  double zupt_max_disparity_px{1.0};               ///< mean feature motion below this may be still
+  double zupt_max_gyro_rad_s{0.08};                ///< bias-corrected rate above this = moving
+  double zupt_max_accel_m_s2{0.4};                 ///< specific force minus gravity above = moving
+  double zupt_max_mean_accel_m_s2{0.1};  ///< same, averaged over the frame: starts of motion
   int zupt_span_frames{10};  ///< image stillness is judged against the frame this many back
-  double zupt_max_span_disparity_px{2.5};  ///< median derotated motion over that span = still
-  int zupt_min_span_features{10};          ///< features seen at both ends of the span needed
-  double zupt_chi2_multiplier{1.0};        ///< gate of the zero-velocity test
+  double zupt_max_span_disparity_px{2.5};  ///< derotated motion over that span below = still
+  double zupt_span_quantile{0.9};    ///< which feature is judged: near ones (far ones hide creep)
+  int zupt_min_span_features{10};    ///< features seen at both ends of the span needed
+  double zupt_chi2_multiplier{1.0};  ///< gate of the zero-velocity test
   double zupt_velocity_sigma_m_s{
       0.05};                 ///< "still" admits a hover's ±5 cm/s (the image test's size)
   int zupt_force_after{10};  ///< gate refusals in a row, image still for 2 spans: velocity is wrong

@@ -1,5 +1,5 @@
 // Scenes (room, corridor) for a forward camera, the forward mount, and the hover_square /
-// corridor_run trajectories of the VIO evaluation suite.
+// corridor_run / corridor_dash trajectories of the VIO evaluation suite.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -441,6 +441,46 @@ TEST(SimScene, CorridorRunRunsSixtyMetresAlongX) {
   EXPECT_NEAR(peak, 1.5, 1e-3);
   EXPECT_NEAR(max_y, 0.4, 1e-3);
   EXPECT_FALSE(make_builtin_trajectory("corridor_run", TrajectoryParams{1.3, 0.0}));
+}
+
+TEST(SimScene, CorridorDashRunsTheSameSixtyMetresAtAMultirotorsAcceleration) {
+  TrajectoryParams p;
+  p.height_m = 1.3;
+  p.speed_m_s = 1.5;
+  const auto dash = make_builtin_trajectory("corridor_dash", p);
+  const auto run = make_builtin_trajectory("corridor_run", p);
+  ASSERT_TRUE(dash && run);
+  const double ramp_s = 2.1875 * 1.5 / 1.0;
+  const double end = builtin_trajectory_end_s("corridor_dash", p);
+  EXPECT_NEAR(end, 3.0 + 60.0 / 1.5 + ramp_s + 2.0, 1e-9);
+  EXPECT_TRUE((*dash)->pva(2.0).p.isApprox(Vec3(0, 0, 1.3)));
+  EXPECT_NEAR((*dash)->pva(end).p.x(), 60.0, 1e-9);
+  EXPECT_LT((*dash)->pva(end).v.norm(), 1e-12);
+  double peak_v = 0.0;
+  double peak_ax = 0.0;
+  for (double s = 0.0; s < end; s += 0.01) {
+    const Pva x = (*dash)->pva(s);
+    peak_v = std::max(peak_v, x.v.x());
+    peak_ax = std::max(peak_ax, std::abs(x.a.x()));
+    // The same weave at the same distance run, and p, v, a derivatives of each other through
+    // the ramp/cruise joints.
+    const Pva lo = (*dash)->pva(s - 1e-4);
+    const Pva hi = (*dash)->pva(s + 1e-4);
+    ASSERT_LT(((hi.p - lo.p) / 2e-4 - x.v).norm(), 1e-6) << "t " << s;
+    ASSERT_LT(((hi.v - lo.v) / 2e-4 - x.a).norm(), 1e-5) << "t " << s;
+  }
+  EXPECT_NEAR(peak_v, 1.5, 1e-6);
+  EXPECT_NEAR(peak_ax, 1.0, 2e-3);
+  // corridor_run reaches the same point of the weave at the same x.
+  const Vec3 p_dash = (*dash)->pva(20.0).p;
+  for (double s = 3.0; s < 100.0; s += 0.001) {
+    const Vec3 p_run = (*run)->pva(s).p;
+    if (p_run.x() >= p_dash.x()) {
+      EXPECT_NEAR(p_run.y(), p_dash.y(), 2e-3);
+      EXPECT_NEAR(p_run.z(), p_dash.z(), 2e-3);
+      break;
+    }
+  }
 }
 
 }  // namespace

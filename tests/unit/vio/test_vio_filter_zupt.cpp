@@ -86,8 +86,33 @@ int zupts_while(MovingRig& rig, VioEngine& engine, double duration_s, double cou
   return engine.filter().stats().zupt_updates - std::max(before, 0);
 }
 
+// A fresh engine with `options` on `rig`: its ZUPT count over [count_from_s, duration_s].
+int zupts_with(const VioOptions& options, MovingRig rig, double duration_s, double count_from_s) {
+  auto engine = VioEngine::create(options, CameraCalibration{});
+  EXPECT_TRUE(engine.has_value());
+  if (!engine) return -1;
+  return zupts_while(rig, *engine, duration_s, count_from_s);
+}
+
+// Sets off along `axis` from rest at t = start_s with `accel_m_s2`.
+MovingRig setting_off(const Vec3& axis, double accel_m_s2, double start_s) {
+  MovingRig rig;
+  rig.axis = axis;
+  rig.accel_m_s2 = accel_m_s2;
+  rig.motion_start_s = start_s;
+  return rig;
+}
+
+// Cruising along `axis` at `speed_m_s` from t = 0.
+MovingRig cruising(const Vec3& axis, double speed_m_s) {
+  MovingRig rig;
+  rig.axis = axis;
+  rig.speed0_m_s = speed_m_s;
+  return rig;
+}
+
 TEST(Zupt, StillCeilingFiresOnceTheSpanIsSeen) {
-  // The control for the two below: the same rig at rest does get zero-velocity updates.
+  // The control for the ones below: the same rig at rest does get zero-velocity updates.
   auto engine = VioEngine::create(VioOptions{}, CameraCalibration{});
   ASSERT_TRUE(engine.has_value());
   MovingRig rig;
@@ -99,30 +124,34 @@ TEST(Zupt, DoesNotFireCruisingAt0p3MetresPerSecondTowardsAFarScene) {
   // Constant velocity: the IMU reads exactly what it reads at rest, and each frame moves the
   // features < 1 px (0.3 m/s · 50 ms at 6 m, along the axis). Only half a second of image
   // motion tells it from a hover.
-  auto engine = VioEngine::create(VioOptions{}, CameraCalibration{});
-  ASSERT_TRUE(engine.has_value());
-  MovingRig rig;
-  rig.speed0_m_s = 0.3;
+  const MovingRig rig = cruising(Vec3::UnitZ(), 0.3);
   ASSERT_LT(rig.frame(kStart + 10 * kFrameNs).mean_parallax_px,
             MsckfOptions{}.zupt_max_disparity_px);  // the old one-frame test would pass it
-  EXPECT_EQ(zupts_while(rig, *engine, 3.0, 0.0), 0);
+  EXPECT_EQ(zupts_with(VioOptions{}, rig, 3.0, 0.0), 0);
   // Control: without the span test (one-frame disparity only) the same run is taken for rest.
   VioOptions one_frame;
   one_frame.filter.zupt_max_span_disparity_px = 1e9;
-  auto fooled = VioEngine::create(one_frame, CameraCalibration{});
-  ASSERT_TRUE(fooled.has_value());
-  MovingRig again;
-  again.speed0_m_s = 0.3;
-  EXPECT_GT(zupts_while(again, *fooled, 3.0, 0.0), 10);
+  EXPECT_GT(zupts_with(one_frame, rig, 3.0, 0.0), 10);
 }
 
 TEST(Zupt, DoesNotFireCruisingSidewaysAt0p3MetresPerSecond) {
-  auto engine = VioEngine::create(VioOptions{}, CameraCalibration{});
-  ASSERT_TRUE(engine.has_value());
-  MovingRig rig;
-  rig.axis = Vec3::UnitX();
-  rig.speed0_m_s = 0.3;
-  EXPECT_EQ(zupts_while(rig, *engine, 3.0, 0.0), 0);
+  EXPECT_EQ(zupts_with(VioOptions{}, cruising(Vec3::UnitX(), 0.3), 3.0, 0.0), 0);
+}
+
+TEST(Zupt, DoesNotFireCreepingWhereOnlyTheNearFeaturesMove) {
+  // A corridor: most features are at its far end, a few on the near walls. Creeping at
+  // 0.1 m/s along it moves the far ones ~0.1 px in half a second and the near ones ~5 px, so
+  // the median feature says "still" while the vehicle is not.
+  MovingRig rig = cruising(Vec3::UnitZ(), 0.1);
+  for (size_t i = 0; i < rig.points.size(); ++i) {
+    const double depth_m = i % 4 == 0 ? 2.0 : 60.0;  // a quarter near, the rest far
+    rig.points[i] *= depth_m / rig.points[i].z();
+  }
+  EXPECT_EQ(zupts_with(VioOptions{}, rig, 3.0, 0.0), 0);
+  // Control: judged by the median feature, the same creep is taken for rest.
+  VioOptions median;
+  median.filter.zupt_span_quantile = 0.5;
+  EXPECT_GT(zupts_with(median, rig, 3.0, 0.0), 10);
 }
 
 TEST(Zupt, StopsAsSoonAsTheVehicleSetsOffGently) {
@@ -130,22 +159,13 @@ TEST(Zupt, StopsAsSoonAsTheVehicleSetsOffGently) {
   // and every IMU sample is far below the 0.4 m/s² spike gate, but the frame mean is not.
   auto engine = VioEngine::create(VioOptions{}, CameraCalibration{});
   ASSERT_TRUE(engine.has_value());
-  MovingRig rig;
-  rig.axis = Vec3::UnitX();
-  rig.accel_m_s2 = 0.2;
-  rig.motion_start_s = 2.0;
+  MovingRig rig = setting_off(Vec3::UnitX(), 0.2, 2.0);
   EXPECT_EQ(zupts_while(rig, *engine, 3.0, 2.0 + 0.05), 0);
   EXPECT_GT(engine->filter().stats().zupt_updates, 10);  // the rest before it did use them
   // Control: with only the per-sample spike gate the start is taken for rest.
   VioOptions spike_only;
   spike_only.filter.zupt_max_mean_accel_m_s2 = 1e9;
-  auto fooled = VioEngine::create(spike_only, CameraCalibration{});
-  ASSERT_TRUE(fooled.has_value());
-  MovingRig again = MovingRig{};
-  again.axis = Vec3::UnitX();
-  again.accel_m_s2 = 0.2;
-  again.motion_start_s = 2.0;
-  EXPECT_GT(zupts_while(again, *fooled, 3.0, 2.0 + 0.05), 0);
+  EXPECT_GT(zupts_with(spike_only, setting_off(Vec3::UnitX(), 0.2, 2.0), 3.0, 2.0 + 0.05), 0);
 }
 
 TEST(Divergence, HoverWithoutParallaxOrZuptIsNotStarvation) {
@@ -177,10 +197,7 @@ TEST(Window, CloneEveryNthFrameStretchesTheWindowAndStillUpdates) {
   options.filter.clone_every_frames = 2;
   auto engine = VioEngine::create(options, CameraCalibration{});
   ASSERT_TRUE(engine.has_value());
-  MovingRig rig;
-  rig.axis = Vec3::UnitX();
-  rig.accel_m_s2 = 0.5;  // from rest (the still init is right), 1 m/s after 2 s
-  rig.motion_start_s = 1.0;
+  MovingRig rig = setting_off(Vec3::UnitX(), 0.5, 1.0);  // 1 m/s after 2 s
   for (int64_t t = kStart; t < kStart + 3'000'000'000; t += kFrameNs) {
     rig.feed_imu(*engine, t);
     engine->add_tracked(rig.frame(t));
@@ -209,10 +226,7 @@ TEST(Window, FastImageMotionClonesSooner) {
   options.filter.clone_parallax_px = 3.0;
   auto engine = VioEngine::create(options, CameraCalibration{});
   ASSERT_TRUE(engine.has_value());
-  MovingRig rig;
-  rig.axis = Vec3::UnitX();
-  rig.accel_m_s2 = 0.5;
-  rig.motion_start_s = 1.0;
+  MovingRig rig = setting_off(Vec3::UnitX(), 0.5, 1.0);
   for (int64_t t = kStart; t < kStart + 3'000'000'000; t += kFrameNs) {
     rig.feed_imu(*engine, t);
     engine->add_tracked(rig.frame(t));
