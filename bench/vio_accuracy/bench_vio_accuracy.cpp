@@ -78,6 +78,8 @@ struct BenchOptions {
   double zupt_quantile{-1.0};  // engine ZUPT image-test quantile override, < 0 = engine default
   int zupt_span{0};            // engine ZUPT image-test span override [frames], 0 = default
   double still_bg_sigma{0.0};  // engine gyro-bias std after a still init override, 0 = default
+  double init_window_s{0.0};   // engine init IMU window override [s], 0 = default
+  double bias_rot{-1.0};  // engine ZUPT bias-rotation allowance [sigmas] override, < 0 = default
 };
 
 struct Sequence {
@@ -268,6 +270,8 @@ RunResult run_one(const BenchOptions& bo, const Sequence& seq, uint64_t seed) {
   if (bo.pixel_noise_px > 0.0) vio_options.filter.pixel_noise_px = bo.pixel_noise_px;
   if (bo.zupt_quantile >= 0.0) vio_options.filter.zupt_span_quantile = bo.zupt_quantile;
   if (bo.zupt_span > 0) vio_options.filter.zupt_span_frames = bo.zupt_span;
+  if (bo.init_window_s > 0.0) vio_options.filter.init_window_s = bo.init_window_s;
+  if (bo.bias_rot >= 0.0) vio_options.filter.zupt_bias_rotation_sigmas = bo.bias_rot;
   if (bo.still_bg_sigma > 0.0) {
     vio_options.filter.init_still_gyro_bias_sigma_rad_s = bo.still_bg_sigma;
   }
@@ -504,6 +508,11 @@ int main(int argc, char** argv) {
                  "override the engine's feature sigma [px] (0 = default)");
   app.add_option("--zupt-quantile", bo.zupt_quantile,
                  "override the engine's ZUPT image-test quantile (< 0 = default)");
+  app.add_option(
+      "--bias-rot", bo.bias_rot,
+      "override the ZUPT image test's gyro-bias rotation allowance [sigmas] (< 0 = default)");
+  app.add_option("--init-window", bo.init_window_s,
+                 "override the engine's init IMU window [s] (0 = default)");
   app.add_option("--still-bg-sigma", bo.still_bg_sigma,
                  "override the engine's gyro-bias std after a still init [rad/s] (0 = default)");
   app.add_option("--zupt-span", bo.zupt_span,

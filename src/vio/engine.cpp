@@ -38,10 +38,13 @@ struct VioEngine::Impl {
   std::vector<Vec2> xy;                // their normalized observations, same order
   // What the camera saw over the last zupt_span_frames frames (ZUPT image test).
   struct SeenFrame {
+    int64_t t_ns{0};
     Mat3 R_world_cam;
     std::unordered_map<uint64_t, Vec2> xy;
   };
   std::deque<SeenFrame> seen;
+  std::vector<Vec2> residual_px;  // span test scratch: derotated motion per feature (normalized)
+  std::vector<Eigen::Matrix<double, 2, 3>> rot_jacobian;  // ... and its rotation Jacobian
   std::optional<RangeReading> last_range;
   uint64_t frame_id{0};
   int frames_since_clone{0};            // frames since the last clone (clone_every_frames)
@@ -72,22 +75,38 @@ struct VioEngine::Impl {
   // The zupt_span_quantile of the derotated motions [px] from the frame `back` frames ago to
   // this one; nullopt without that frame or with too few features seen in both.
   [[nodiscard]] std::optional<double> span_motion_px(const TrackedFrame& tracked,
-                                                     const Mat3& R_world_cam, size_t back) const {
+                                                     const Mat3& R_world_cam, size_t back) {
     const MsckfOptions& f = options.filter;
     if (back == 0 || seen.size() < back) return std::nullopt;
     const SeenFrame& ref = seen[seen.size() - back];
     const Mat3 R_cur_ref = R_world_cam.transpose() * ref.R_world_cam;
-    std::vector<double> motion_px;
-    motion_px.reserve(tracked.features.size());
+    residual_px.clear();
+    rot_jacobian.clear();
     for (const FeatureObservation& o : tracked.features) {
       const auto it = ref.xy.find(o.id);
       if (it == ref.xy.end()) continue;
       const Vec3 d = R_cur_ref * Vec3(it->second.x(), it->second.y(), 1.0);
       if (d.z() < 1e-3) continue;
-      motion_px.push_back(f.focal_px * (o.xy_norm - d.head<2>() / d.z()).norm());
+      const Vec2 p = d.head<2>() / d.z();
+      residual_px.push_back(o.xy_norm - p);
+      // Image motion of p under a small extra camera rotation δ (d → d + δ × d).
+      Eigen::Matrix<double, 2, 3> J;
+      J << -p.x() * p.y(), 1.0 + p.x() * p.x(), -p.y(), -(1.0 + p.y() * p.y()), p.x() * p.y(),
+          p.x();
+      rot_jacobian.push_back(J);
     }
-    if (motion_px.size() < static_cast<size_t>(std::max(1, f.zupt_min_span_features))) {
+    if (residual_px.size() < static_cast<size_t>(std::max(1, f.zupt_min_span_features))) {
       return std::nullopt;
+    }
+    // The derotation uses the filter's gyro bias; right after a still init that bias may hold a
+    // slow rotation of the init window (a real path's attitude jitter), and the image then
+    // never looks still, so no ZUPT ever corrects it. Remove the rotation the bias uncertainty
+    // allows (k sigma over the span), fitted to the image; more than that is motion.
+    const Vec3 delta = bias_rotation(ref);
+    std::vector<double> motion_px;
+    motion_px.reserve(residual_px.size());
+    for (size_t i = 0; i < residual_px.size(); ++i) {
+      motion_px.push_back(f.focal_px * (residual_px[i] - rot_jacobian[i] * delta).norm());
     }
     const double q = std::clamp(f.zupt_span_quantile, 0.0, 1.0);
     const auto k = std::min(motion_px.size() - 1,
@@ -95,6 +114,27 @@ struct VioEngine::Impl {
     const auto at = motion_px.begin() + static_cast<std::ptrdiff_t>(k);
     std::nth_element(motion_px.begin(), at, motion_px.end());
     return *at;
+  }
+
+  // Least-squares rotation of the span's residuals, shrunk to the gyro-bias uncertainty.
+  [[nodiscard]] Vec3 bias_rotation(const SeenFrame& ref) const {
+    const MsckfOptions& f = options.filter;
+    if (!(f.zupt_bias_rotation_sigmas > 0.0) || !filter.initialized()) return Vec3::Zero();
+    const double span_s = 1e-9 * static_cast<double>(filter.state().t_ns - ref.t_ns);
+    const double bias_sigma =
+        std::sqrt(std::max(0.0, filter.covariance().block<3, 3>(kBg, kBg).diagonal().maxCoeff()));
+    const double max_rad = f.zupt_bias_rotation_sigmas * bias_sigma * std::max(0.0, span_s);
+    if (!(max_rad > 0.0)) return Vec3::Zero();
+    Mat3 A = Mat3::Zero();
+    Vec3 b = Vec3::Zero();
+    for (size_t i = 0; i < residual_px.size(); ++i) {
+      A += rot_jacobian[i].transpose() * rot_jacobian[i];
+      b += rot_jacobian[i].transpose() * residual_px[i];
+    }
+    Vec3 delta = A.ldlt().solve(b);
+    if (!delta.allFinite()) return Vec3::Zero();
+    if (delta.norm() > max_rad) delta *= max_rad / delta.norm();
+    return delta;
   }
 
   // Still over one span, and over two (the stronger test that may force a ZUPT through its
@@ -108,6 +148,7 @@ struct VioEngine::Impl {
     const bool still = one && *one < f.zupt_max_span_disparity_px;
     const bool long_still = still && two && *two < f.zupt_max_span_disparity_px;
     SeenFrame cur;
+    cur.t_ns = filter.state().t_ns;
     cur.R_world_cam = R_world_cam;
     cur.xy.reserve(tracked.features.size());
     for (const FeatureObservation& o : tracked.features) cur.xy.emplace(o.id, o.xy_norm);

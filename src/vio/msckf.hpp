@@ -57,9 +57,10 @@ struct MsckfOptions {
   double zupt_max_mean_accel_m_s2{0.1};  ///< same, averaged over the frame: starts of motion
   int zupt_span_frames{10};  ///< image stillness is judged against the frame this many back
   double zupt_max_span_disparity_px{2.5};  ///< derotated motion over that span below = still
-  double zupt_span_quantile{0.9};    ///< which feature is judged: near ones (far ones hide creep)
-  int zupt_min_span_features{10};    ///< features seen at both ends of the span needed
-  double zupt_chi2_multiplier{1.0};  ///< gate of the zero-velocity test
+  double zupt_span_quantile{0.9};  ///< which feature is judged: near ones (far ones hide creep)
+  double zupt_bias_rotation_sigmas{3.0};  ///< image may show this many gyro-bias sigmas of rotation
+  int zupt_min_span_features{10};         ///< features seen at both ends of the span needed
+  double zupt_chi2_multiplier{1.0};       ///< gate of the zero-velocity test
   double zupt_velocity_sigma_m_s{
       0.05};                 ///< "still" admits a hover's ±5 cm/s (the image test's size)
   int zupt_force_after{10};  ///< gate refusals in a row, image still for 2 spans: velocity is wrong

@@ -25,6 +25,8 @@ struct MovingRig {
   double accel_m_s2{0.0};  // constant acceleration along axis from t = motion_start_s
   double speed0_m_s{0.0};  // speed along axis at t = 0
   double motion_start_s{1e9};
+  Vec3 gyro_offset_rad_s{Vec3::Zero()};  // added to the gyro before gyro_offset_until_s only
+  double gyro_offset_until_s{0.0};
   int64_t t_imu{kStart};
   std::vector<Vec3> points;
 
@@ -47,7 +49,8 @@ struct MovingRig {
     for (; t_imu <= until_ns; t_imu += kImuNs) {
       ImuSample s;
       s.t_sample_ns = t_imu;
-      s.gyro_rad_s = Vec3::Zero();
+      const double t_s = 1e-9 * static_cast<double>(t_imu - kStart);
+      s.gyro_rad_s = t_s < gyro_offset_until_s ? gyro_offset_rad_s : Vec3::Zero();
       s.accel_m_s2 = Vec3(0, 0, kG) + axis * accel_at(1e-9 * static_cast<double>(t_imu - kStart));
       engine.add_imu(s);
     }
@@ -154,6 +157,33 @@ TEST(Zupt, DoesNotFireCreepingWhereOnlyTheNearFeaturesMove) {
   EXPECT_GT(zupts_with(median, rig, 3.0, 0.0), 10);
 }
 
+TEST(Zupt, TheImageLooksStillThoughTheInitTookASlowTurnForTheGyroBias) {
+  // The still init takes the window's mean rate as the gyro bias. If the body turned slowly
+  // in that window (12 mrad/s here, 4 of the init's bias sigmas), the derotation afterwards is
+  // off by 6 mrad per half second (2.4-4 px at 400 px), and a still image never looks still.
+  // The span test removes as much rotation as the bias uncertainty allows, fitted to the image.
+  MovingRig rig;
+  rig.gyro_offset_rad_s = Vec3(0.012, 0.0, 0.0);
+  rig.gyro_offset_until_s = 0.6;  // through the still init's 0.5 s window
+  auto still_frames = [](const VioOptions& options, MovingRig r) {
+    auto engine = VioEngine::create(options, CameraCalibration{});
+    EXPECT_TRUE(engine.has_value());
+    int still = 0;
+    for (int64_t t = kStart; t < kStart + 1'800'000'000; t += kFrameNs) {
+      r.feed_imu(*engine, t);
+      const auto est = engine->add_tracked(r.frame(t));
+      // Counted once the half-second span lies wholly after the turn ended.
+      if (t >= kStart + 1'200'000'000 && est && est->image_still) ++still;
+    }
+    return still;
+  };
+  EXPECT_GT(still_frames(VioOptions{}, rig), 10);
+  // Control: derotated by the filter's bias alone, the same still scene looks moving.
+  VioOptions gyro_only;
+  gyro_only.filter.zupt_bias_rotation_sigmas = 0.0;
+  EXPECT_EQ(still_frames(gyro_only, rig), 0);
+}
+
 TEST(Zupt, StopsAsSoonAsTheVehicleSetsOffGently) {
   // At rest for 2 s, then 0.2 m/s² sideways: within the first frames the image has not moved
   // and every IMU sample is far below the 0.4 m/s² spike gate, but the frame mean is not.
@@ -197,7 +227,7 @@ TEST(Window, CloneEveryNthFrameStretchesTheWindowAndStillUpdates) {
   options.filter.clone_every_frames = 2;
   auto engine = VioEngine::create(options, CameraCalibration{});
   ASSERT_TRUE(engine.has_value());
-  MovingRig rig = setting_off(Vec3::UnitX(), 0.5, 1.0);  // 1 m/s after 2 s
+  MovingRig rig = setting_off(Vec3::UnitX(), 0.5, 1.0);  // from rest: 1 m/s after 2 s
   for (int64_t t = kStart; t < kStart + 3'000'000'000; t += kFrameNs) {
     rig.feed_imu(*engine, t);
     engine->add_tracked(rig.frame(t));
