@@ -182,28 +182,23 @@ std::vector<Sequence> make_suite(const BenchOptions& bo) {
                  }
                  o.height_m = 1.4;
                }});
-  s.push_back(
-      {"b", "corridor 3x2.5x80 m, forward camera, 60 m run", false, false, [](SimOptions& o) {
-         o.T_body_cam = vn::sim::forward_T_body_cam();
-         o.scene.kind = "corridor";
-         o.trajectory = "corridor_run";
-         o.height_m = 1.3;
-         o.speed_m_s = 1.5;
-         vn::sim::TrajectoryParams p;
-         p.speed_m_s = o.speed_m_s;
-         o.duration_s = vn::sim::builtin_trajectory_end_s(o.trajectory, p);
-       }});
+  // The corridor flights differ only in how the 60 m are flown.
+  auto corridor = [](const char* trajectory) {
+    return [trajectory](SimOptions& o) {
+      o.T_body_cam = vn::sim::forward_T_body_cam();
+      o.scene.kind = "corridor";
+      o.trajectory = trajectory;
+      o.height_m = 1.3;
+      o.speed_m_s = 1.5;
+      vn::sim::TrajectoryParams p;
+      p.speed_m_s = o.speed_m_s;
+      o.duration_s = vn::sim::builtin_trajectory_end_s(o.trajectory, p);
+    };
+  };
+  s.push_back({"b", "corridor 3x2.5x80 m, forward camera, 60 m run", false, false,
+               corridor("corridor_run")});
   s.push_back({"b_dash", "corridor as b, run at a multirotor's 1 m/s2 (diagnostic)", false, false,
-               [](SimOptions& o) {
-                 o.T_body_cam = vn::sim::forward_T_body_cam();
-                 o.scene.kind = "corridor";
-                 o.trajectory = "corridor_dash";
-                 o.height_m = 1.3;
-                 o.speed_m_s = 1.5;
-                 vn::sim::TrajectoryParams p;
-                 p.speed_m_s = o.speed_m_s;
-                 o.duration_s = vn::sim::builtin_trajectory_end_s(o.trajectory, p);
-               }});
+               corridor("corridor_dash")});
   s.push_back(
       {"c", "floor, downward camera + range, figure8 at 1-5 m", false, true, [](SimOptions& o) {
          o.trajectory = "survey";

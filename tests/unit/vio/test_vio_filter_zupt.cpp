@@ -228,10 +228,7 @@ TEST(Window, CloneEveryNthFrameStretchesTheWindowAndStillUpdates) {
   auto engine = VioEngine::create(options, CameraCalibration{});
   ASSERT_TRUE(engine.has_value());
   MovingRig rig = setting_off(Vec3::UnitX(), 0.5, 1.0);  // from rest: 1 m/s after 2 s
-  for (int64_t t = kStart; t < kStart + 3'000'000'000; t += kFrameNs) {
-    rig.feed_imu(*engine, t);
-    engine->add_tracked(rig.frame(t));
-  }
+  zupts_while(rig, *engine, 3.0, 0.0);                   // ZUPT off: only the window is looked at
   const auto& clones = engine->filter().clones();
   ASSERT_EQ(clones.size(), static_cast<size_t>(options.filter.max_clones));
   for (size_t i = 1; i < clones.size(); ++i) {
@@ -257,10 +254,7 @@ TEST(Window, FastImageMotionClonesSooner) {
   auto engine = VioEngine::create(options, CameraCalibration{});
   ASSERT_TRUE(engine.has_value());
   MovingRig rig = setting_off(Vec3::UnitX(), 0.5, 1.0);
-  for (int64_t t = kStart; t < kStart + 3'000'000'000; t += kFrameNs) {
-    rig.feed_imu(*engine, t);
-    engine->add_tracked(rig.frame(t));
-  }
+  zupts_while(rig, *engine, 3.0, 0.0);  // ZUPT off: only the window is looked at
   const auto& clones = engine->filter().clones();
   ASSERT_GE(clones.size(), 2U);
   EXPECT_EQ(clones.back().frame_id - clones[clones.size() - 2].frame_id, 1U);
