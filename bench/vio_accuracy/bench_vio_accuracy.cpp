@@ -69,7 +69,8 @@ struct BenchOptions {
   int height{480};                              // image height [px]
   double camera_hz{20.0};                       // camera rate [Hz]
   double imu_hz{200.0};                         // IMU rate [Hz]
-  bool quick{false};  // 1 seed, every sequence cut to 40 s (smoke test, not the table)
+  bool quick{false};           // 1 seed, every sequence cut to 40 s (smoke test, not the table)
+  double max_duration_s{0.0};  // every sequence cut to this (tuning experiments), 0 = full
   std::string trajectories{std::string(VN_SOURCE_DIR) + "/../shared/data/trajectories"};
   std::string trace;           // per-frame CSV of engine vs truth (diagnosis), "" = none
   int max_clones{0};           // engine window override (tuning experiments), 0 = engine default
@@ -80,6 +81,9 @@ struct BenchOptions {
   double still_bg_sigma{0.0};  // engine gyro-bias std after a still init override, 0 = default
   double init_window_s{0.0};   // engine init IMU window override [s], 0 = default
   double bias_rot{-1.0};  // engine ZUPT bias-rotation allowance [sigmas] override, < 0 = default
+  double zupt_max_gyro{0.0};  // engine ZUPT gyro gate override [rad/s], 0 = default
+  int rate_update{-1};        // engine still-image gyro-bias update on (1) / off (0), < 0 = default
+  double rate_trans_px{0.0};  // engine rate-update translation allowance override [px], 0 = default
 };
 
 struct Sequence {
@@ -253,6 +257,7 @@ RunResult run_one(const BenchOptions& bo, const Sequence& seq, uint64_t seed) {
   o.render.exposure_s = 0.006;
   seq.setup(o);
   if (bo.quick) o.duration_s = std::min(o.duration_s, 40.0);
+  if (bo.max_duration_s > 0.0) o.duration_s = std::min(o.duration_s, bo.max_duration_s);
   auto sim = vn::sim::Simulator::create(o);
   if (!sim) {
     res.error = sim.error().message;
@@ -267,6 +272,9 @@ RunResult run_one(const BenchOptions& bo, const Sequence& seq, uint64_t seed) {
   if (bo.zupt_span > 0) vio_options.filter.zupt_span_frames = bo.zupt_span;
   if (bo.init_window_s > 0.0) vio_options.filter.init_window_s = bo.init_window_s;
   if (bo.bias_rot >= 0.0) vio_options.filter.zupt_bias_rotation_sigmas = bo.bias_rot;
+  if (bo.zupt_max_gyro > 0.0) vio_options.filter.zupt_max_gyro_rad_s = bo.zupt_max_gyro;
+  if (bo.rate_update >= 0) vio_options.filter.rate_update = bo.rate_update != 0;
+  if (bo.rate_trans_px > 0.0) vio_options.filter.rate_update_translation_px = bo.rate_trans_px;
   if (bo.still_bg_sigma > 0.0) {
     vio_options.filter.init_still_gyro_bias_sigma_rad_s = bo.still_bg_sigma;
   }
@@ -497,6 +505,8 @@ int main(int argc, char** argv) {
   app.add_option("--camera-hz", bo.camera_hz, "camera rate [Hz]")->check(CLI::Range(1.0, 240.0));
   app.add_option("--imu-hz", bo.imu_hz, "IMU rate [Hz]")->check(CLI::Range(200.0, 1000.0));
   app.add_flag("--quick", bo.quick, "1 seed, 40 s per sequence (smoke test)");
+  app.add_option("--max-duration", bo.max_duration_s,
+                 "cut every sequence to this many seconds (0 = full; not the table)");
   app.add_option("--trajectories", bo.trajectories, "folder of real flight trajectories");
   app.add_option("--max-clones", bo.max_clones, "override the engine's window (0 = default)");
   app.add_option("--pixel-noise", bo.pixel_noise_px,
@@ -506,6 +516,12 @@ int main(int argc, char** argv) {
   app.add_option(
       "--bias-rot", bo.bias_rot,
       "override the ZUPT image test's gyro-bias rotation allowance [sigmas] (< 0 = default)");
+  app.add_option("--zupt-max-gyro", bo.zupt_max_gyro,
+                 "override the ZUPT's gyro gate [rad/s] (0 = default)");
+  app.add_option("--rate-update", bo.rate_update,
+                 "engine's still-image gyro-bias update: 1 on, 0 off (< 0 = default)");
+  app.add_option("--rate-trans", bo.rate_trans_px,
+                 "override the rate update's translation allowance [px] (0 = default)");
   app.add_option("--init-window", bo.init_window_s,
                  "override the engine's init IMU window [s] (0 = default)");
   app.add_option("--still-bg-sigma", bo.still_bg_sigma,

@@ -1,8 +1,10 @@
 #include "vio/engine.hpp"
 
+#include <Eigen/Cholesky>
 #include <algorithm>
 #include <cmath>
 #include <deque>
+#include <iterator>
 #include <unordered_map>
 #include <utility>
 
@@ -40,11 +42,22 @@ struct VioEngine::Impl {
   struct SeenFrame {
     int64_t t_ns{0};
     Mat3 R_world_cam;
+    std::optional<Mat3> R_raw;   // the raw gyro's attitude then (rate update)
+    std::optional<Vec3> f_body;  // mean specific force over the frame's IMU samples
     std::unordered_map<uint64_t, Vec2> xy;
   };
   std::deque<SeenFrame> seen;
   std::vector<Vec2> residual_px;  // span test scratch: derotated motion per feature (normalized)
   std::vector<Eigen::Matrix<double, 2, 3>> rot_jacobian;  // ... and its rotation Jacobian
+  // Attitude from the raw gyro alone (no bias, no filter), sample by sample: the image's
+  // rotation over a still span against it measures the gyro bias. Kept a few seconds.
+  struct RawAttitude {
+    int64_t t_ns{0};
+    Mat3 R{Mat3::Identity()};
+    Vec3 gyro_rad_s{Vec3::Zero()};
+  };
+  std::deque<RawAttitude> raw_gyro;
+  int frames_since_rate{0};  // frames since the last rate-update attempt (one per span)
   std::optional<RangeReading> last_range;
   uint64_t frame_id{0};
   int frames_since_clone{0};            // frames since the last clone (clone_every_frames)
@@ -63,6 +76,7 @@ struct VioEngine::Impl {
     since_frame.clear();
     seen.clear();
     zupt_gate_refusals = 0;
+    frames_since_rate = 0;
     frames_since_clone = 0;
     parallax_since_clone_px = 0.0;
   }
@@ -150,11 +164,122 @@ struct VioEngine::Impl {
     SeenFrame cur;
     cur.t_ns = filter.state().t_ns;
     cur.R_world_cam = R_world_cam;
+    cur.R_raw = raw_attitude(cur.t_ns);
+    if (!since_frame.empty()) {
+      Vec3 f_sum = Vec3::Zero();
+      for (const ImuSample& s : since_frame) f_sum += s.accel_m_s2;
+      cur.f_body = f_sum / static_cast<double>(since_frame.size());
+    }
     cur.xy.reserve(tracked.features.size());
     for (const FeatureObservation& o : tracked.features) cur.xy.emplace(o.id, o.xy_norm);
     seen.push_back(std::move(cur));
     while (seen.size() > 2 * span) seen.pop_front();
     return {still, long_still};
+  }
+
+  void add_raw_gyro(const ImuSample& s) {
+    constexpr int64_t kKeepNs = 5'000'000'000;
+    constexpr double kMaxGapS = 0.1;  // longer: the rotation in between is unknown
+    if (!raw_gyro.empty()) {
+      const RawAttitude& last = raw_gyro.back();
+      const double dt_s = 1e-9 * static_cast<double>(s.t_sample_ns - last.t_ns);
+      if (dt_s > kMaxGapS) raw_gyro.clear();
+    }
+    RawAttitude next;
+    next.t_ns = s.t_sample_ns;
+    next.gyro_rad_s = s.gyro_rad_s;
+    if (!raw_gyro.empty()) {
+      const RawAttitude& last = raw_gyro.back();
+      const double dt_s = 1e-9 * static_cast<double>(s.t_sample_ns - last.t_ns);
+      next.R = last.R * exp_so3(0.5 * (last.gyro_rad_s + s.gyro_rad_s) * dt_s);
+    }
+    raw_gyro.push_back(next);
+    while (raw_gyro.size() > 2 && raw_gyro.front().t_ns < s.t_sample_ns - kKeepNs) {
+      raw_gyro.pop_front();
+    }
+  }
+
+  // The raw gyro's attitude at t_ns, interpolated between samples; nullopt outside the history.
+  [[nodiscard]] std::optional<Mat3> raw_attitude(int64_t t_ns) const {
+    if (raw_gyro.empty() || t_ns < raw_gyro.front().t_ns) return std::nullopt;
+    const auto it = std::upper_bound(raw_gyro.begin(), raw_gyro.end(), t_ns,
+                                     [](int64_t t, const RawAttitude& r) { return t < r.t_ns; });
+    const RawAttitude& prev = *std::prev(it);
+    if (it == raw_gyro.end()) {
+      const double dt_s = 1e-9 * static_cast<double>(t_ns - prev.t_ns);
+      if (dt_s > 0.02) return std::nullopt;
+      return Mat3(prev.R * exp_so3(prev.gyro_rad_s * dt_s));
+    }
+    const double frac =
+        static_cast<double>(t_ns - prev.t_ns) / static_cast<double>(it->t_ns - prev.t_ns);
+    return Mat3(prev.R * exp_so3(frac * log_so3(prev.R.transpose() * it->R)));
+  }
+
+  // Gyro bias the image shows over the still span ending at this frame: the raw gyro's
+  // rotation against the rotation the tracks made (the raw rate is the true rate plus the
+  // bias). A still-init bias holding a slow turn of its window (a real path's sway) is
+  // otherwise only corrected through the tilt it builds up, and a hover has no parallax for
+  // that. A small translation looks like a rotation too: the update's noise allows for the
+  // motion a still span may hide (rate_update_translation_px).
+  bool rate_update(const TrackedFrame& tracked) {
+    const MsckfOptions& f = options.filter;
+    const auto span = static_cast<size_t>(std::max(1, f.zupt_span_frames));
+    // Two spans: a hover's translation is bounded, the bias's rotation grows with the time.
+    if (seen.size() < 2 * span) return false;
+    const SeenFrame& cur = seen.back();
+    const SeenFrame& ref = seen.front();
+    if (!cur.R_raw || !ref.R_raw) return false;
+    const double span_s = 1e-9 * static_cast<double>(cur.t_ns - ref.t_ns);
+    if (!(span_s > 0.0)) return false;
+    // A still image and a still gyro are also what a slow sideways start over a far, flat scene
+    // looks like (its translation fits a rotation): the IMU saw that start, so the filter's
+    // velocity must be consistent with rest.
+    const Vec3& v = filter.state().v_world_m_s;
+    const Mat3 S = filter.covariance().block<3, 3>(kVel, kVel) +
+                   f.zupt_velocity_sigma_m_s * f.zupt_velocity_sigma_m_s * Mat3::Identity();
+    if (v.dot(S.ldlt().solve(v)) > chi2_95(3)) return false;
+    for (const ImuSample& s : since_frame) {
+      // Fast turns: timing and rolling-shutter errors there are not the bias.
+      if ((s.gyro_rad_s - filter.state().gyro_bias_rad_s).norm() > f.rate_update_max_gyro_rad_s) {
+        return false;
+      }
+    }
+    const Mat3& R_bc = camera.T_body_cam.linear();
+    const Mat3 R_cur_ref = R_bc.transpose() * cur.R_raw->transpose() * *ref.R_raw * R_bc;
+    Mat3 A = Mat3::Zero();
+    Vec3 b = Vec3::Zero();
+    int used = 0;
+    for (const FeatureObservation& o : tracked.features) {
+      const auto it = ref.xy.find(o.id);
+      if (it == ref.xy.end()) continue;
+      const Vec3 d = R_cur_ref * Vec3(it->second.x(), it->second.y(), 1.0);
+      if (d.z() < 1e-3) continue;
+      const Vec2 p = d.head<2>() / d.z();
+      Eigen::Matrix<double, 2, 3> J;
+      J << -p.x() * p.y(), 1.0 + p.x() * p.x(), -p.y(), -(1.0 + p.y() * p.y()), p.x() * p.y(),
+          p.x();
+      A += J.transpose() * J;
+      b += J.transpose() * (o.xy_norm - p);
+      ++used;
+    }
+    if (used < std::max(1, f.zupt_min_span_features)) return false;
+    const Eigen::LDLT<Mat3> ldlt(A);
+    const Vec3 delta_cam = ldlt.solve(b);  // exp(δ) = true · raw-predicted⁻¹ (camera frame)
+    if (!delta_cam.allFinite()) return false;
+    const double pixel_norm = f.pixel_noise_px / f.focal_px;
+    const double fit_var =
+        2.0 * pixel_norm * pixel_norm * ldlt.solve(Mat3::Identity()).diagonal().maxCoeff();
+    const double hidden = f.rate_update_translation_px / f.focal_px;
+    const double sigma_rad_s = std::sqrt((fit_var + hidden * hidden) / (span_s * span_s) +
+                                         f.gyro_noise_density * f.gyro_noise_density / span_s);
+    // Rotating in place, the specific force turns with the body and nothing else: a start (or
+    // a stop) of motion within the span shows as the rest, even where the image is fooled.
+    if (!ref.f_body || !cur.f_body) return false;
+    const Mat3 R_cur_ref_body = R_bc * exp_so3(delta_cam) * R_cur_ref * R_bc.transpose();
+    if ((*cur.f_body - R_cur_ref_body * *ref.f_body).norm() > f.zupt_max_mean_accel_m_s2) {
+      return false;
+    }
+    return filter.gyro_bias_update(R_bc * delta_cam / span_s, sigma_rad_s);
   }
 
   // Static (still) or in-motion initialisation from the IMU window ending at t_ns.
@@ -242,6 +367,12 @@ struct VioEngine::Impl {
     }
     bool zupt = false;
     const auto [image_still, image_long_still] = still_over_span(tracked);
+    if (options.filter.rate_update &&
+        ++frames_since_rate >= 2 * std::max(1, options.filter.zupt_span_frames) &&
+        image_long_still) {
+      rate_update(tracked);
+      frames_since_rate = 0;  // spans that do not overlap: their errors are independent
+    }
     if (options.filter.zupt && !tracked.features.empty() && frame_id > 1 &&
         tracked.mean_parallax_px < options.filter.zupt_max_disparity_px && image_still) {
       const bool force =
@@ -367,6 +498,7 @@ void VioEngine::add_imu(const ImuSample& sample) {
   if (!impl_->imu.empty() && sample.t_sample_ns <= impl_->imu.back().t_sample_ns) return;
   if (impl_->filter.initialized() && sample.t_sample_ns <= impl_->filter.state().t_ns) return;
   impl_->imu.push_back(sample);
+  impl_->add_raw_gyro(sample);
 }
 
 void VioEngine::add_range(const RangeReading& reading) {
@@ -392,6 +524,7 @@ std::optional<VioEstimate> VioEngine::add_tracked(const TrackedFrame& tracked) {
 void VioEngine::reset() {
   impl_->clear();
   impl_->imu.clear();
+  impl_->raw_gyro.clear();
   ++impl_->reset_counter;
 }
 

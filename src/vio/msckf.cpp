@@ -599,6 +599,24 @@ bool MsckfFilter::zero_velocity_update(const std::vector<ImuSample>& imu_since_l
   return true;
 }
 
+bool MsckfFilter::gyro_bias_update(const Vec3& gyro_bias_rad_s, double sigma_rad_s) {
+  if (!initialized_ || !gyro_bias_rad_s.allFinite() || !(sigma_rad_s > 0.0)) return false;
+  const auto n = P_.rows();
+  MatX H = MatX::Zero(3, n);
+  H.block<3, 3>(0, kBg) = Mat3::Identity();
+  const VecX r = gyro_bias_rad_s - state_.gyro_bias_rad_s;
+  const double var = sigma_rad_s * sigma_rad_s;
+  const Mat3 S = P_.block<3, 3>(kBg, kBg) + var * Mat3::Identity();
+  const double gamma = r.dot(S.ldlt().solve(r));
+  if (!std::isfinite(gamma) || gamma > chi2_95(3) * options_.rate_update_chi2_multiplier) {
+    ++stats_.rate_rejected;
+    return false;
+  }
+  ekf_update(H, r, var);
+  ++stats_.rate_updates;
+  return true;
+}
+
 bool MsckfFilter::range_update(const RangeReading& reading) {
   if (!initialized_ || !reading.valid || !std::isfinite(reading.range_m)) return false;
   const Mat3& R = state_.R_world_body;

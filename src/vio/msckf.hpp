@@ -46,15 +46,16 @@ struct MsckfOptions {
   double init_velocity_sigma_m_s{0.05};        ///< initial velocity std when still
   double init_velocity_sigma_moving_m_s{1.0};  ///< initial velocity std for in-motion init
   double init_attitude_sigma_rad{0.02};        ///< initial roll/pitch std when still
-  double init_attitude_sigma_moving_rad{0.08};     ///< roll/pitch std in motion (accel not gravity)
-  double init_gyro_bias_sigma_rad_s{0.01};         ///< initial gyro bias std (in-motion init)
-  double init_still_gyro_bias_sigma_rad_s{0.003};  ///< same, still init (mean rate = bias)
-  double init_accel_bias_sigma_m_s2{0.1};          ///< initial accel bias std
-  bool zupt{true};                                 ///< zero-velocity update in a hover/rest
-  double zupt_max_disparity_px{1.0};               ///< mean feature motion below this may be still
-  double zupt_max_gyro_rad_s{0.08};                ///< bias-corrected rate above this = moving
-  double zupt_max_accel_m_s2{0.4};                 ///< specific force minus gravity above = moving
-  double zupt_max_mean_accel_m_s2{0.1};  ///< same, averaged over the frame: starts of motion
+  double init_attitude_sigma_moving_rad{0.08};  ///< roll/pitch std in motion (accel not gravity)
+  double init_gyro_bias_sigma_rad_s{0.01};      ///< initial gyro bias std (in-motion init)
+  double init_still_gyro_bias_sigma_rad_s{
+      0.006};  ///< same, still init: the window may hold a slow turn (the rate update finds it)
+  double init_accel_bias_sigma_m_s2{0.1};  ///< initial accel bias std
+  bool zupt{true};                         ///< zero-velocity update in a hover/rest
+  double zupt_max_disparity_px{1.0};       ///< mean feature motion below this may be still
+  double zupt_max_gyro_rad_s{0.08};        ///< bias-corrected rate above this = moving
+  double zupt_max_accel_m_s2{0.4};         ///< specific force minus gravity above = moving
+  double zupt_max_mean_accel_m_s2{0.1};    ///< same, averaged over the frame: starts of motion
   int zupt_span_frames{10};  ///< image stillness is judged against the frame this many back
   double zupt_max_span_disparity_px{2.5};  ///< derotated motion over that span below = still
   double zupt_span_quantile{0.9};  ///< which feature is judged: near ones (far ones hide creep)
@@ -64,6 +65,11 @@ struct MsckfOptions {
   double zupt_velocity_sigma_m_s{
       0.05};                 ///< "still" admits a hover's ±5 cm/s (the image test's size)
   int zupt_force_after{10};  ///< gate refusals in a row, image still for 2 spans: velocity is wrong
+  bool rate_update{true};    ///< a still image span measures the gyro bias against the raw gyro
+  double rate_update_translation_px{
+      1.5};  ///< image motion a hover's translation may show over a span (that update's noise)
+  double rate_update_chi2_multiplier{1.0};    ///< gate of the gyro-bias measurement
+  double rate_update_max_gyro_rad_s{0.5};     ///< faster turns: timing errors, not the bias
   double range_sigma_m{0.03};                 ///< rangefinder noise sigma [m]
   double range_max_tilt_rad{0.5};             ///< ignore range when tilted more than this
   double range_max_age_s{0.1};                ///< range older than this at a frame is unused
@@ -168,6 +174,8 @@ struct FilterStats {
   int zupt_updates{0};             ///< zero-velocity updates since init
   int zupt_forced{0};              ///< of those, applied through a failed gate (force)
   int range_updates{0};            ///< rangefinder updates since init
+  int rate_updates{0};             ///< gyro-bias measurements (still image vs raw gyro) applied
+  int rate_rejected{0};            ///< ... refused by their gate
   int plane_features{0};           ///< features of the last update constrained to the floor
   int range_rejected{0};           ///< rangefinder readings failing the gate since init
   double last_chi2_ratio{0.0};     ///< mean chi2/dof of the last feature update
@@ -200,6 +208,9 @@ class MsckfFilter {
   /// With `force`, a gate failure means the filter's velocity is overconfident (the IMU and a
   /// long still image say rest): its covariance is widened along the residual and it is applied.
   bool zero_velocity_update(const std::vector<ImuSample>& imu_since_last_frame, bool force = false);
+  /// Gyro bias measured outside the filter (a still image span against the raw gyro), with an
+  /// isotropic sigma; returns whether it passed its gate and was applied.
+  bool gyro_bias_update(const Vec3& gyro_bias_rad_s, double sigma_rad_s);
   /// Height over a flat floor from a downward range reading (floor learnt from the first one).
   bool range_update(const RangeReading& reading);
   /// Divergence test after a frame.

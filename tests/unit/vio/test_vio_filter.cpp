@@ -190,6 +190,25 @@ TEST(Measurement, RangeUpdatePullsHeightAndGatesOutliers) {
   EXPECT_NEAR(filter.state().p_world_m.z(), 0.2, 0.01);
 }
 
+TEST(Measurement, GyroBiasUpdateIsAWeightedMeanAndGatesOutliers) {
+  MsckfFilter filter(MsckfOptions{}, Iso3::Identity());
+  ImuState s;
+  s.t_ns = kStart;
+  Mat15 P = Mat15::Identity() * 1e-6;
+  P.block<3, 3>(kBg, kBg) = Mat3::Identity() * 1e-4;  // 10 mrad/s bias std
+  filter.initialize(s, P);
+  // Equal prior and measurement sigmas: the estimate lands halfway, the variance halves.
+  EXPECT_TRUE(filter.gyro_bias_update(Vec3(0.012, -0.006, 0.0), 0.01));
+  EXPECT_NEAR(filter.state().gyro_bias_rad_s.x(), 0.006, 1e-6);
+  EXPECT_NEAR(filter.state().gyro_bias_rad_s.y(), -0.003, 1e-6);
+  EXPECT_NEAR(filter.covariance()(kBg, kBg), 0.5e-4, 1e-8);
+  EXPECT_EQ(filter.stats().rate_updates, 1);
+  // 0.2 rad/s off is no bias (a turn the image test missed): refused, state kept.
+  EXPECT_FALSE(filter.gyro_bias_update(Vec3(0.2, 0.0, 0.0), 0.01));
+  EXPECT_EQ(filter.stats().rate_rejected, 1);
+  EXPECT_NEAR(filter.state().gyro_bias_rad_s.x(), 0.006, 1e-6);
+}
+
 TEST(Triangulation, RecoversKnownPointFromKnownPoses) {
   const Vec3 p(0.4, -0.3, 0.0);
   std::vector<Iso3> poses;

@@ -184,6 +184,39 @@ TEST(Zupt, TheImageLooksStillThoughTheInitTookASlowTurnForTheGyroBias) {
   EXPECT_EQ(still_frames(gyro_only, rig), 0);
 }
 
+TEST(RateUpdate, StillImageFindsTheGyroBiasAStillInitTookFromATurn) {
+  // The same slow turn through the init window: the filter starts with a 12 mrad/s bias error
+  // that a hover (no parallax) cannot show through the features. The still image against the
+  // raw gyro measures it directly. ZUPT off in both runs: it finds the bias too, through the
+  // tilt the error builds, but not where its gates refuse (a swaying hover, an accel bias).
+  MovingRig rig;
+  rig.gyro_offset_rad_s = Vec3(0.012, 0.0, 0.0);
+  rig.gyro_offset_until_s = 0.6;
+  auto bias_after = [](const VioOptions& options, MovingRig r, int* rate_updates) {
+    auto engine = VioEngine::create(options, CameraCalibration{});
+    EXPECT_TRUE(engine.has_value());
+    Vec3 bias = Vec3::Constant(1.0);
+    for (int64_t t = kStart; t < kStart + 6'000'000'000; t += kFrameNs) {
+      r.feed_imu(*engine, t);
+      if (const auto est = engine->add_tracked(r.frame(t))) bias = est->gyro_bias_rad_s;
+    }
+    *rate_updates = engine->filter().stats().rate_updates;
+    EXPECT_EQ(engine->reset_counter(), 0);
+    return bias;
+  };
+  VioOptions options;
+  options.filter.zupt = false;
+  int updates = 0;
+  const Vec3 with = bias_after(options, rig, &updates);
+  EXPECT_GE(updates, 4);          // one per two spans (1 s) once two spans were seen after init
+  EXPECT_LT(with.norm(), 0.002);  // the true bias is 0
+  // Control: without it the error stays.
+  options.filter.rate_update = false;
+  const Vec3 stays = bias_after(options, rig, &updates);
+  EXPECT_EQ(updates, 0);
+  EXPECT_GT(stays.norm(), 0.008);
+}
+
 TEST(Zupt, StopsAsSoonAsTheVehicleSetsOffGently) {
   // At rest for 2 s, then 0.2 m/s² sideways: within the first frames the image has not moved
   // and every IMU sample is far below the 0.4 m/s² spike gate, but the frame mean is not.
@@ -240,6 +273,9 @@ TEST(Window, CloneEveryNthFrameStretchesTheWindowAndStillUpdates) {
   // Every track starts together on this grid, so updates come in batches as they leave the
   // window; they must still come and keep the velocity (1 m/s by now).
   EXPECT_GE(engine->filter().stats().feature_updates, 2);
+  // Its sideways start over a flat ceiling fits a rotation, but the IMU saw the start: it gives
+  // no gyro-bias measurement (one that did made the next tracks fail their gate).
+  EXPECT_EQ(engine->filter().stats().rate_updates, 0);
   EXPECT_LT((engine->filter().state().v_world_m_s - Vec3(1.0, 0.0, 0.0)).norm(), 0.05);
   EXPECT_EQ(engine->reset_counter(), 0);
 }
