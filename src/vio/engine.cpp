@@ -93,22 +93,7 @@ struct VioEngine::Impl {
     const MsckfOptions& f = options.filter;
     if (back == 0 || seen.size() < back) return std::nullopt;
     const SeenFrame& ref = seen[seen.size() - back];
-    const Mat3 R_cur_ref = R_world_cam.transpose() * ref.R_world_cam;
-    residual_px.clear();
-    rot_jacobian.clear();
-    for (const FeatureObservation& o : tracked.features) {
-      const auto it = ref.xy.find(o.id);
-      if (it == ref.xy.end()) continue;
-      const Vec3 d = R_cur_ref * Vec3(it->second.x(), it->second.y(), 1.0);
-      if (d.z() < 1e-3) continue;
-      const Vec2 p = d.head<2>() / d.z();
-      residual_px.push_back(o.xy_norm - p);
-      // Image motion of p under a small extra camera rotation δ (d → d + δ × d).
-      Eigen::Matrix<double, 2, 3> J;
-      J << -p.x() * p.y(), 1.0 + p.x() * p.x(), -p.y(), -(1.0 + p.y() * p.y()), p.x() * p.y(),
-          p.x();
-      rot_jacobian.push_back(J);
-    }
+    derotated_residuals(tracked, ref, R_world_cam.transpose() * ref.R_world_cam);
     if (residual_px.size() < static_cast<size_t>(std::max(1, f.zupt_min_span_features))) {
       return std::nullopt;
     }
@@ -128,6 +113,27 @@ struct VioEngine::Impl {
     const auto at = motion_px.begin() + static_cast<std::ptrdiff_t>(k);
     std::nth_element(motion_px.begin(), at, motion_px.end());
     return *at;
+  }
+
+  // Fills residual_px / rot_jacobian: each feature seen in `ref` and now, against where the
+  // rotation R_cur_ref (camera frames) alone would have moved it.
+  void derotated_residuals(const TrackedFrame& tracked, const SeenFrame& ref,
+                           const Mat3& R_cur_ref) {
+    residual_px.clear();
+    rot_jacobian.clear();
+    for (const FeatureObservation& o : tracked.features) {
+      const auto it = ref.xy.find(o.id);
+      if (it == ref.xy.end()) continue;
+      const Vec3 d = R_cur_ref * Vec3(it->second.x(), it->second.y(), 1.0);
+      if (d.z() < 1e-3) continue;
+      const Vec2 p = d.head<2>() / d.z();
+      residual_px.push_back(o.xy_norm - p);
+      // Image motion of p under a small extra camera rotation δ (d → d + δ × d).
+      Eigen::Matrix<double, 2, 3> J;
+      J << -p.x() * p.y(), 1.0 + p.x() * p.x(), -p.y(), -(1.0 + p.y() * p.y()), p.x() * p.y(),
+          p.x();
+      rot_jacobian.push_back(J);
+    }
   }
 
   // Least-squares rotation of the span's residuals, shrunk to the gyro-bias uncertainty.
@@ -246,23 +252,16 @@ struct VioEngine::Impl {
     }
     const Mat3& R_bc = camera.T_body_cam.linear();
     const Mat3 R_cur_ref = R_bc.transpose() * cur.R_raw->transpose() * *ref.R_raw * R_bc;
+    derotated_residuals(tracked, ref, R_cur_ref);
+    if (residual_px.size() < static_cast<size_t>(std::max(1, f.zupt_min_span_features))) {
+      return false;
+    }
     Mat3 A = Mat3::Zero();
     Vec3 b = Vec3::Zero();
-    int used = 0;
-    for (const FeatureObservation& o : tracked.features) {
-      const auto it = ref.xy.find(o.id);
-      if (it == ref.xy.end()) continue;
-      const Vec3 d = R_cur_ref * Vec3(it->second.x(), it->second.y(), 1.0);
-      if (d.z() < 1e-3) continue;
-      const Vec2 p = d.head<2>() / d.z();
-      Eigen::Matrix<double, 2, 3> J;
-      J << -p.x() * p.y(), 1.0 + p.x() * p.x(), -p.y(), -(1.0 + p.y() * p.y()), p.x() * p.y(),
-          p.x();
-      A += J.transpose() * J;
-      b += J.transpose() * (o.xy_norm - p);
-      ++used;
+    for (size_t i = 0; i < residual_px.size(); ++i) {
+      A += rot_jacobian[i].transpose() * rot_jacobian[i];
+      b += rot_jacobian[i].transpose() * residual_px[i];
     }
-    if (used < std::max(1, f.zupt_min_span_features)) return false;
     const Eigen::LDLT<Mat3> ldlt(A);
     const Vec3 delta_cam = ldlt.solve(b);  // exp(δ) = true · raw-predicted⁻¹ (camera frame)
     if (!delta_cam.allFinite()) return false;
