@@ -136,6 +136,18 @@ struct VioEngine::Impl {
     }
   }
 
+  // Normal equations of the camera rotation that best explains residual_px (Gauss-Newton on
+  // rot_jacobian): A·δ = b.
+  [[nodiscard]] std::pair<Mat3, Vec3> rotation_normal_equations() const {
+    Mat3 A = Mat3::Zero();
+    Vec3 b = Vec3::Zero();
+    for (size_t i = 0; i < residual_px.size(); ++i) {
+      A += rot_jacobian[i].transpose() * rot_jacobian[i];
+      b += rot_jacobian[i].transpose() * residual_px[i];
+    }
+    return {A, b};
+  }
+
   // Least-squares rotation of the span's residuals, shrunk to the gyro-bias uncertainty.
   [[nodiscard]] Vec3 bias_rotation(const SeenFrame& ref) const {
     const MsckfOptions& f = options.filter;
@@ -145,12 +157,7 @@ struct VioEngine::Impl {
         std::sqrt(std::max(0.0, filter.covariance().block<3, 3>(kBg, kBg).diagonal().maxCoeff()));
     const double max_rad = f.zupt_bias_rotation_sigmas * bias_sigma * std::max(0.0, span_s);
     if (!(max_rad > 0.0)) return Vec3::Zero();
-    Mat3 A = Mat3::Zero();
-    Vec3 b = Vec3::Zero();
-    for (size_t i = 0; i < residual_px.size(); ++i) {
-      A += rot_jacobian[i].transpose() * rot_jacobian[i];
-      b += rot_jacobian[i].transpose() * residual_px[i];
-    }
+    const auto [A, b] = rotation_normal_equations();
     Vec3 delta = A.ldlt().solve(b);
     if (!delta.allFinite()) return Vec3::Zero();
     if (delta.norm() > max_rad) delta *= max_rad / delta.norm();
@@ -186,18 +193,17 @@ struct VioEngine::Impl {
   void add_raw_gyro(const ImuSample& s) {
     constexpr int64_t kKeepNs = 5'000'000'000;
     constexpr double kMaxGapS = 0.1;  // longer: the rotation in between is unknown
-    if (!raw_gyro.empty()) {
-      const RawAttitude& last = raw_gyro.back();
-      const double dt_s = 1e-9 * static_cast<double>(s.t_sample_ns - last.t_ns);
-      if (dt_s > kMaxGapS) raw_gyro.clear();
-    }
     RawAttitude next;
     next.t_ns = s.t_sample_ns;
     next.gyro_rad_s = s.gyro_rad_s;
     if (!raw_gyro.empty()) {
       const RawAttitude& last = raw_gyro.back();
       const double dt_s = 1e-9 * static_cast<double>(s.t_sample_ns - last.t_ns);
-      next.R = last.R * exp_so3(0.5 * (last.gyro_rad_s + s.gyro_rad_s) * dt_s);
+      if (dt_s > kMaxGapS) {
+        raw_gyro.clear();  // `next` starts a new history at identity
+      } else {
+        next.R = last.R * exp_so3(0.5 * (last.gyro_rad_s + s.gyro_rad_s) * dt_s);
+      }
     }
     raw_gyro.push_back(next);
     while (raw_gyro.size() > 2 && raw_gyro.front().t_ns < s.t_sample_ns - kKeepNs) {
@@ -234,7 +240,7 @@ struct VioEngine::Impl {
     if (seen.size() < 2 * span) return false;
     const SeenFrame& cur = seen.back();
     const SeenFrame& ref = seen.front();
-    if (!cur.R_raw || !ref.R_raw) return false;
+    if (!cur.R_raw || !ref.R_raw || !ref.f_body || !cur.f_body) return false;
     const double span_s = 1e-9 * static_cast<double>(cur.t_ns - ref.t_ns);
     if (!(span_s > 0.0)) return false;
     // A still image and a still gyro are also what a slow sideways start over a far, flat scene
@@ -256,12 +262,7 @@ struct VioEngine::Impl {
     if (residual_px.size() < static_cast<size_t>(std::max(1, f.zupt_min_span_features))) {
       return false;
     }
-    Mat3 A = Mat3::Zero();
-    Vec3 b = Vec3::Zero();
-    for (size_t i = 0; i < residual_px.size(); ++i) {
-      A += rot_jacobian[i].transpose() * rot_jacobian[i];
-      b += rot_jacobian[i].transpose() * residual_px[i];
-    }
+    const auto [A, b] = rotation_normal_equations();
     const Eigen::LDLT<Mat3> ldlt(A);
     const Vec3 delta_cam = ldlt.solve(b);  // exp(δ) = true · raw-predicted⁻¹ (camera frame)
     if (!delta_cam.allFinite()) return false;
@@ -273,7 +274,6 @@ struct VioEngine::Impl {
                                          f.gyro_noise_density * f.gyro_noise_density / span_s);
     // Rotating in place, the specific force turns with the body and nothing else: a start (or
     // a stop) of motion within the span shows as the rest, even where the image is fooled.
-    if (!ref.f_body || !cur.f_body) return false;
     const Mat3 R_cur_ref_body = R_bc * exp_so3(delta_cam) * R_cur_ref * R_bc.transpose();
     if ((*cur.f_body - R_cur_ref_body * *ref.f_body).norm() > f.zupt_max_mean_accel_m_s2) {
       return false;
