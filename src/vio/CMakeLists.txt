@@ -1,5 +1,5 @@
 # Built-in VIO engine (pure: no I/O). frontend.* belongs to the front-end helper.
-set(vn_vio_sources engine.cpp msckf.cpp)
+set(vn_vio_sources dynamic_init.cpp engine.cpp msckf.cpp)
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/frontend.cpp)
   list(APPEND vn_vio_sources frontend.cpp)
 endif()

@@ -5,28 +5,14 @@
 #include <cmath>
 #include <deque>
 #include <iterator>
+#include <string>
 #include <unordered_map>
 #include <utility>
 
+#include "vio/dynamic_init.hpp"
+
 namespace vn::vio {
-namespace {
-
-// Attitude whose body z is along the measured specific force (gravity up), yaw 0 (world x =
-// body x projected on the horizontal).
-Mat3 attitude_from_accel(const Vec3& accel_mean) {
-  const Vec3 z = accel_mean.normalized();
-  Vec3 x = Vec3::UnitX() - Vec3::UnitX().dot(z) * z;
-  if (x.norm() < 1e-3) x = Vec3::UnitY() - Vec3::UnitY().dot(z) * z;  // nose straight up
-  x.normalize();
-  const Vec3 y = z.cross(x);
-  Mat3 R_body_world;
-  R_body_world.col(0) = x;
-  R_body_world.col(1) = y;
-  R_body_world.col(2) = z;
-  return R_body_world.transpose();
-}
-
-}  // namespace
+namespace {}  // namespace
 
 struct VioEngine::Impl {
   VioOptions options;
@@ -64,6 +50,11 @@ struct VioEngine::Impl {
   double parallax_since_clone_px{0.0};  // summed mean feature motion since the last clone
   int zupt_gate_refusals{0};  // frames in a row whose ZUPT only its chi-square gate refused
   int reset_counter{0};
+  // Frames seen before initialisation (in-motion solve), oldest first; IMU clock.
+  std::deque<InitFrame> init_frames;
+  int dynamic_init_failures{0};  // in-motion solves refused since the filter lost its state
+  std::string last_init_error;   // why the last of them was refused (diagnosis)
+  int solved_inits{0};           // in-motion inits from the solve
 
   Impl(const VioOptions& o, const CameraCalibration& c)
       : options(o), camera(c), tracker(o.tracker, c), filter(o.filter, c.T_body_cam) {
@@ -79,6 +70,8 @@ struct VioEngine::Impl {
     frames_since_rate = 0;
     frames_since_clone = 0;
     parallax_since_clone_px = 0.0;
+    init_frames.clear();
+    dynamic_init_failures = 0;
   }
 
   // Image test of stillness: the feature motion, rotation removed, against an earlier frame.
@@ -305,18 +298,44 @@ struct VioEngine::Impl {
     for (const ImuSample* s : win) a_var += (s->accel_m_s2 - a_mean).squaredNorm();
     const double a_std = std::sqrt(a_var / count);
     const bool still = a_std < f.init_still_accel_std_m_s2 && w_mean.norm() < 0.05;
+    ImuState state;
+    state.t_ns = t_ns;
+    state.R_world_body = attitude_from_specific_force(a_mean);
+    state.gyro_bias_rad_s = still ? w_mean : Vec3::Zero();
+    double att = still ? f.init_attitude_sigma_rad : f.init_attitude_sigma_moving_rad;
+    double vel = still ? f.init_velocity_sigma_m_s : f.init_velocity_sigma_moving_m_s;
     if (!still) {
       if (!f.dynamic_init) return false;
       // Give a still start the chance first: in motion only once two windows have passed.
       if (imu.empty() || t_ns - imu.front().t_sample_ns < 2 * window_ns) return false;
+      // The accel mean is not gravity in motion, and v = 0 may be metres per second off: the
+      // first feature update then pulls the state through the wrong minimum (a gyro bias of
+      // 0.17 rad/s from a 1.5 m/s start over a floor). Solve both from the tracks when we can.
+      if (f.dynamic_init_solve && dynamic_init_failures < f.dynamic_init_attempts) {
+        const auto dyn_window_ns = static_cast<int64_t>(f.dynamic_init_window_s * 1e9);
+        if (init_frames.empty() ||
+            static_cast<double>(init_frames.back().t_ns - init_frames.front().t_ns) <
+                0.8 * static_cast<double>(dyn_window_ns)) {
+          return false;
+        }
+        const auto solved = solve_in_motion();
+        if (!solved) {
+          ++dynamic_init_failures;
+          last_init_error = solved.error().message;
+          return false;
+        }
+        const double k = f.dynamic_init_sigma_scale;
+        ++solved_inits;
+        last_init_error.clear();
+        state.R_world_body = solved->R_world_body;
+        state.v_world_m_s = solved->v_world_m_s;
+        att = std::clamp(k * solved->attitude_sigma_rad, f.dynamic_init_min_attitude_sigma_rad,
+                         f.init_attitude_sigma_moving_rad);
+        vel = std::clamp(k * solved->velocity_sigma_m_s, f.dynamic_init_min_velocity_sigma_m_s,
+                         f.init_velocity_sigma_moving_m_s);
+      }
     }
-    ImuState state;
-    state.t_ns = t_ns;
-    state.R_world_body = attitude_from_accel(a_mean);
-    state.gyro_bias_rad_s = still ? w_mean : Vec3::Zero();
     Mat15 P = Mat15::Zero();
-    const double att = still ? f.init_attitude_sigma_rad : f.init_attitude_sigma_moving_rad;
-    const double vel = still ? f.init_velocity_sigma_m_s : f.init_velocity_sigma_moving_m_s;
     const double bg = still ? f.init_still_gyro_bias_sigma_rad_s : f.init_gyro_bias_sigma_rad_s;
     P.block<3, 3>(kTheta, kTheta).diagonal() << att * att, att * att,
         f.init_yaw_sigma_rad * f.init_yaw_sigma_rad;
@@ -327,6 +346,7 @@ struct VioEngine::Impl {
     P.block<3, 3>(kBa, kBa) =
         f.init_accel_bias_sigma_m_s2 * f.init_accel_bias_sigma_m_s2 * Mat3::Identity();
     filter.initialize(state, P);
+    init_frames.clear();
     // The filter starts at t_ns: samples up to it are spent.
     std::vector<ImuSample> up_to;
     while (!imu.empty() && imu.front().t_sample_ns <= t_ns) {
@@ -335,6 +355,34 @@ struct VioEngine::Impl {
     }
     filter.propagate(up_to, t_ns);
     return true;
+  }
+
+  // Velocity and attitude from the frames before init and the IMU under them.
+  [[nodiscard]] Result<DynamicInitResult> solve_in_motion() const {
+    const MsckfOptions& f = options.filter;
+    const std::vector<InitFrame> frames(init_frames.begin(), init_frames.end());
+    std::vector<ImuSample> window;
+    for (const ImuSample& s : imu) {
+      if (s.t_sample_ns >= frames.front().t_ns - 100'000'000) window.push_back(s);
+    }
+    DynamicInitOptions o;
+    o.gravity_m_s2 = f.gravity_m_s2;
+    o.pixel_sigma_norm = f.pixel_noise_px / f.focal_px;
+    return solve_dynamic_init(frames, window, camera.T_body_cam, o);
+  }
+
+  // Keeps the frames the in-motion solve may use (the last dynamic_init_window_s).
+  void remember_init_frame(const TrackedFrame& tracked, int64_t t_imu_ns) {
+    InitFrame frame;
+    frame.t_ns = t_imu_ns;
+    frame.features.reserve(tracked.features.size());
+    for (const FeatureObservation& o : tracked.features)
+      frame.features.emplace_back(o.id, o.xy_norm);
+    init_frames.push_back(std::move(frame));
+    const auto keep_ns = static_cast<int64_t>(options.filter.dynamic_init_window_s * 1e9);
+    while (!init_frames.empty() && init_frames.front().t_ns < t_imu_ns - keep_ns) {
+      init_frames.pop_front();
+    }
   }
 
   // Propagates to the frame's IMU time; returns the gyro-predicted camera rotation prev → cur.
@@ -359,6 +407,7 @@ struct VioEngine::Impl {
   std::optional<VioEstimate> finish(const TrackedFrame& tracked, int64_t t_imu_ns) {
     ++frame_id;
     if (!filter.initialized()) {
+      remember_init_frame(tracked, t_imu_ns);
       if (!try_initialize(t_imu_ns)) {
         trim_imu(t_imu_ns);
         return std::nullopt;
@@ -421,7 +470,10 @@ struct VioEngine::Impl {
 
   // Keeps only the init window of not-yet-consumed IMU while uninitialised.
   void trim_imu(int64_t t_ns) {
-    const auto keep_ns = static_cast<int64_t>(4.0 * options.filter.init_window_s * 1e9);
+    // ... and what the in-motion solve needs under its frames.
+    const double keep_s =
+        std::max(4.0 * options.filter.init_window_s, options.filter.dynamic_init_window_s + 0.2);
+    const auto keep_ns = static_cast<int64_t>(keep_s * 1e9);
     while (!imu.empty() && imu.front().t_sample_ns < t_ns - keep_ns) imu.pop_front();
   }
 
@@ -537,6 +589,14 @@ int VioEngine::reset_counter() const {
 
 const MsckfFilter& VioEngine::filter() const {
   return impl_->filter;
+}
+
+const std::string& VioEngine::last_init_error() const {
+  return impl_->last_init_error;
+}
+
+int VioEngine::solved_inits() const {
+  return impl_->solved_inits;
 }
 
 }  // namespace vn::vio

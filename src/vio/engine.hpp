@@ -4,6 +4,7 @@
 #include <cstdint>
 #include <memory>
 #include <optional>
+#include <string>
 
 #include "core/camera.hpp"
 #include "core/geometry.hpp"
@@ -61,6 +62,10 @@ class VioEngine {
   [[nodiscard]] int reset_counter() const;
   /// The filter (diagnostics and tests).
   [[nodiscard]] const MsckfFilter& filter() const;
+  /// Why the last in-motion solve was refused since the filter last lost its state ("" none).
+  [[nodiscard]] const std::string& last_init_error() const;
+  /// In-motion initialisations the solve gave since start (the rest were still or v = 0).
+  [[nodiscard]] int solved_inits() const;
 
  private:
   struct Impl;

@@ -48,6 +48,12 @@ struct MsckfOptions {
   double init_attitude_sigma_rad{0.02};        ///< initial roll/pitch std when still
   double init_attitude_sigma_moving_rad{0.08};  ///< roll/pitch std in motion (accel not gravity)
   double init_gyro_bias_sigma_rad_s{0.01};      ///< initial gyro bias std (in-motion init)
+  bool dynamic_init_solve{true};         ///< in motion: solve velocity and gravity from the tracks
+  double dynamic_init_window_s{1.0};     ///< frames (and IMU) that solve uses [s]
+  int dynamic_init_attempts{10};         ///< failed solves before the v = 0 ± sigma fallback
+  double dynamic_init_sigma_scale{3.0};  ///< its sigmas × this (biases, shutter it neglects)
+  double dynamic_init_min_velocity_sigma_m_s{0.05};  ///< floor of that velocity sigma
+  double dynamic_init_min_attitude_sigma_rad{0.01};  ///< floor of that roll/pitch sigma
   double init_still_gyro_bias_sigma_rad_s{
       0.006};  ///< same, still init: the window may hold a slow turn (the rate update finds it)
   double init_accel_bias_sigma_m_s2{0.1};  ///< initial accel bias std

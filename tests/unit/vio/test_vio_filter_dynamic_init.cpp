@@ -1,0 +1,222 @@
+// In-motion initialisation: the closed-form velocity/gravity solve on synthetic tracks and IMU,
+// its refusals, and the engine starting in motion with it (and without it, for contrast).
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <optional>
+#include <random>
+#include <vector>
+
+#include "vio/dynamic_init.hpp"
+#include "vio/engine.hpp"
+
+namespace vn::vio {
+namespace {
+
+constexpr double kG = 9.81;
+constexpr int64_t kStart = 1'000'000'000;
+constexpr int64_t kFrameNs = 50'000'000;  // 20 Hz camera
+constexpr int64_t kImuNs = 5'000'000;     // 200 Hz IMU
+
+// A body with a world acceleration a0 + A·sin(Ωt) and a constant body rate, a forward camera
+// (camera z = body x) offset from the IMU, and points 3–8 m ahead of where it starts.
+struct MotionRig {
+  Mat3 R0{attitude_from_specific_force(Vec3(0.15, -0.1, 1.0))};  // yaw 0 by that convention
+  Vec3 v0_world{1.2, 0.4, -0.1};
+  Vec3 a_world{0.6, -0.8, 0.3};
+  Vec3 a_wave{0.8, 0.5, -0.6};  // amplitude of the varying part (zero: constant acceleration)
+  double wave_rad_s{4.0};
+  Vec3 w_body{0.05, -0.1, 0.25};
+  double accel_scale{1.0};  // a mis-scaled accelerometer (a model the solve must refuse)
+  Iso3 T_body_cam{Iso3::Identity()};
+  std::vector<Vec3> points;
+  double pixel_sigma_norm{0.0};
+  std::mt19937 rng{7};
+
+  MotionRig() {
+    Mat3 R_bc;
+    R_bc.col(0) = -Vec3::UnitY();  // image x right
+    R_bc.col(1) = -Vec3::UnitZ();  // image y down
+    R_bc.col(2) = Vec3::UnitX();   // looking forward
+    T_body_cam.linear() = R_bc;
+    T_body_cam.translation() = Vec3(0.08, 0.0, 0.03);
+    std::uniform_real_distribution<double> u(-1.0, 1.0);
+    std::uniform_real_distribution<double> depth(3.0, 8.0);
+    for (int i = 0; i < 80; ++i) {
+      const double d = depth(rng);
+      points.push_back(R0 * Vec3(d, 0.6 * d * u(rng), 0.45 * d * u(rng)));
+    }
+  }
+  [[nodiscard]] Mat3 R(double t) const { return R0 * exp_so3(w_body * t); }
+  [[nodiscard]] Vec3 a(double t) const { return a_world + a_wave * std::sin(wave_rad_s * t); }
+  [[nodiscard]] Vec3 v(double t) const {
+    return v0_world + a_world * t + a_wave * (1.0 - std::cos(wave_rad_s * t)) / wave_rad_s;
+  }
+  [[nodiscard]] Vec3 p(double t) const {
+    return v0_world * t + 0.5 * a_world * t * t +
+           a_wave * (t - std::sin(wave_rad_s * t) / wave_rad_s) / wave_rad_s;
+  }
+  [[nodiscard]] std::vector<ImuSample> imu(double until_s) const {
+    std::vector<ImuSample> out;
+    for (int64_t t = kStart; t <= kStart + static_cast<int64_t>(until_s * 1e9); t += kImuNs) {
+      const double ts = 1e-9 * static_cast<double>(t - kStart);
+      ImuSample s;
+      s.t_sample_ns = t;
+      s.gyro_rad_s = w_body;
+      s.accel_m_s2 = accel_scale * R(ts).transpose() * (a(ts) + Vec3(0, 0, kG));
+      out.push_back(s);
+    }
+    return out;
+  }
+  [[nodiscard]] InitFrame frame(int64_t t_ns) {
+    const double ts = 1e-9 * static_cast<double>(t_ns - kStart);
+    Iso3 T_world_body = Iso3::Identity();
+    T_world_body.linear() = R(ts);
+    T_world_body.translation() = p(ts);
+    const Iso3 T_world_cam = T_world_body * T_body_cam;
+    std::normal_distribution<double> noise(0.0, 1.0);
+    InitFrame f;
+    f.t_ns = t_ns;
+    for (size_t i = 0; i < points.size(); ++i) {
+      const Vec3 pc = T_world_cam.inverse() * points[i];
+      if (pc.z() < 0.5) continue;
+      Vec2 xy = pc.head<2>() / pc.z();
+      if (std::abs(xy.x()) > 0.8 || std::abs(xy.y()) > 0.6) continue;
+      if (pixel_sigma_norm > 0.0) {
+        xy += pixel_sigma_norm * Vec2(noise(rng), noise(rng));
+      }
+      f.features.emplace_back(i + 1, xy);
+    }
+    return f;
+  }
+  // Frames over [0, until_s] at 20 Hz.
+  [[nodiscard]] std::vector<InitFrame> frames(double until_s) {
+    std::vector<InitFrame> out;
+    for (int64_t t = kStart; t <= kStart + static_cast<int64_t>(until_s * 1e9); t += kFrameNs) {
+      out.push_back(frame(t));
+    }
+    return out;
+  }
+};
+
+TEST(DynamicInit, SolvesVelocityAndGravityFromTracksInMotion) {
+  MotionRig rig;
+  const auto solved =
+      solve_dynamic_init(rig.frames(1.0), rig.imu(1.1), rig.T_body_cam, DynamicInitOptions{});
+  ASSERT_TRUE(solved.has_value()) << solved.error().message;
+  // The world of the solve has yaw 0 at the first frame, as R0 has: the same axes as the truth.
+  EXPECT_LT((solved->v_world_m_s - rig.v(1.0)).norm(), 0.01);
+  EXPECT_LT(log_so3(solved->R_world_body * rig.R(1.0).transpose()).norm(), 2e-3);
+  EXPECT_NEAR(solved->gravity_m_s2, kG, 0.05);
+  EXPECT_GE(solved->features, 10);
+  EXPECT_LT(solved->rms_norm, 1e-4);
+}
+
+TEST(DynamicInit, UnderAConstantAccelerationTheGravityMagnitudeFixesTheScale) {
+  MotionRig rig;
+  rig.a_wave = Vec3::Zero();  // path and points could scale together but for |g|
+  const auto solved =
+      solve_dynamic_init(rig.frames(1.0), rig.imu(1.1), rig.T_body_cam, DynamicInitOptions{});
+  ASSERT_TRUE(solved.has_value()) << solved.error().message;
+  EXPECT_LT((solved->v_world_m_s - rig.v(1.0)).norm(), 0.01);
+  EXPECT_LT(log_so3(solved->R_world_body * rig.R(1.0).transpose()).norm(), 2e-3);
+}
+
+TEST(DynamicInit, WithPixelNoiseTheErrorStaysWithinTheSigmaItReports) {
+  MotionRig rig;
+  rig.pixel_sigma_norm = 1.0 / 450.0;  // 1 px at a 640×480 camera's focal length
+  const auto solved =
+      solve_dynamic_init(rig.frames(1.0), rig.imu(1.1), rig.T_body_cam, DynamicInitOptions{});
+  ASSERT_TRUE(solved.has_value()) << solved.error().message;
+  const double v_err = (solved->v_world_m_s - rig.v(1.0)).norm();
+  const double att_err = log_so3(solved->R_world_body * rig.R(1.0).transpose()).head<2>().norm();
+  EXPECT_LT(v_err, 3.0 * solved->velocity_sigma_m_s + 1e-3);
+  EXPECT_LT(att_err, 3.0 * solved->attitude_sigma_rad + 1e-3);
+  // Informative: a zero-velocity guess would be off by the whole 1.9 m/s.
+  EXPECT_LT(solved->velocity_sigma_m_s, 0.1);
+  EXPECT_LT(v_err, 0.15);
+}
+
+TEST(DynamicInit, RefusesAWindowWithoutParallax) {
+  MotionRig rig;
+  rig.v0_world = Vec3::Zero();
+  rig.a_world = Vec3::Zero();
+  rig.a_wave = Vec3::Zero();  // turning in place: the depths, so the velocity, are unknowable
+  const auto solved =
+      solve_dynamic_init(rig.frames(1.0), rig.imu(1.1), rig.T_body_cam, DynamicInitOptions{});
+  ASSERT_FALSE(solved.has_value());
+  EXPECT_NE(solved.error().message.find("parallax"), std::string::npos) << solved.error().message;
+}
+
+TEST(DynamicInit, RefusesAnAccelerometerWhoseGravityDoesNotFit) {
+  MotionRig rig;
+  rig.accel_scale = 1.3;
+  const auto solved =
+      solve_dynamic_init(rig.frames(1.0), rig.imu(1.1), rig.T_body_cam, DynamicInitOptions{});
+  ASSERT_FALSE(solved.has_value()) << solved->gravity_m_s2 << " " << solved->rms_norm;
+  EXPECT_NE(solved.error().message.find("gravity"), std::string::npos) << solved.error().message;
+}
+
+TEST(DynamicInit, RefusesFramesTheImuDoesNotCover) {
+  MotionRig rig;
+  const auto solved =
+      solve_dynamic_init(rig.frames(1.0), rig.imu(0.5), rig.T_body_cam, DynamicInitOptions{});
+  ASSERT_FALSE(solved.has_value());
+  EXPECT_NE(solved.error().message.find("IMU"), std::string::npos) << solved.error().message;
+}
+
+// The engine started in motion: its first estimate's velocity, with the solve and without.
+std::optional<VioEstimate> first_estimate_in_motion(bool solve, MotionRig& rig, double* t_out) {
+  VioOptions options;
+  options.filter.dynamic_init_solve = solve;
+  CameraCalibration camera;
+  camera.T_body_cam = rig.T_body_cam;
+  auto engine = VioEngine::create(options, camera);
+  EXPECT_TRUE(engine.has_value());
+  if (!engine) return std::nullopt;
+  const std::vector<ImuSample> imu = rig.imu(3.0);
+  size_t next_imu = 0;
+  for (int64_t t = kStart; t <= kStart + 3'000'000'000; t += kFrameNs) {
+    for (; next_imu < imu.size() && imu[next_imu].t_sample_ns <= t + kImuNs; ++next_imu) {
+      engine->add_imu(imu[next_imu]);
+    }
+    const InitFrame seen = rig.frame(t);
+    TrackedFrame tracked;
+    tracked.t_cam_ns = t;
+    for (const auto& [id, xy] : seen.features) {
+      FeatureObservation o;
+      o.id = id;
+      o.xy_norm = xy;
+      o.px = Vec2(320 + 450 * xy.x(), 240 + 450 * xy.y());
+      tracked.features.push_back(o);
+    }
+    tracked.mean_parallax_px = 10.0;
+    if (auto est = engine->add_tracked(tracked)) {
+      *t_out = 1e-9 * static_cast<double>(est->t_ns - kStart);
+      EXPECT_EQ(engine->solved_inits(), solve ? 1 : 0) << engine->last_init_error();
+      return est;
+    }
+  }
+  return std::nullopt;
+}
+
+TEST(Initialization, InMotionInitSolvesTheVelocityAZeroGuessLacks) {
+  MotionRig rig;
+  double t_s = 0.0;
+  const auto with_solve = first_estimate_in_motion(true, rig, &t_s);
+  ASSERT_TRUE(with_solve.has_value());
+  // The filter's world has yaw 0 at the window's first frame, not at R0's: compare what yaw
+  // does not change (speed, vertical velocity, tilt).
+  const Vec3 v_true = rig.v(t_s);
+  EXPECT_NEAR(with_solve->v_world_m_s.norm(), v_true.norm(), 0.05);
+  EXPECT_NEAR(with_solve->v_world_m_s.z(), v_true.z(), 0.05);
+  EXPECT_LT((with_solve->T_world_body.linear().row(2) - rig.R(t_s).row(2)).norm(), 0.01);
+
+  MotionRig rig2;
+  const auto zero_guess = first_estimate_in_motion(false, rig2, &t_s);
+  ASSERT_TRUE(zero_guess.has_value());
+  EXPECT_LT(zero_guess->v_world_m_s.norm(), 0.2 * rig2.v(t_s).norm());
+}
+
+}  // namespace
+}  // namespace vn::vio
