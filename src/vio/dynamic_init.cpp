@@ -396,6 +396,12 @@ Result<DynamicInitResult> solve_dynamic_init(const std::vector<InitFrame>& frame
       std::sqrt(
           std::max(0.0, Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d>(cov_g).eigenvalues()(1))) /
       G;
+  if (!(out.velocity_sigma_m_s <= options.max_velocity_sigma_m_s)) {
+    // Without acceleration the scale of the scene, so the speed, is not in the window.
+    return fail(ErrorCode::kUnavailable,
+                "dynamic init: velocity not observable from this window (sigma {:.2f} m/s)",
+                out.velocity_sigma_m_s);
+  }
   out.gravity_m_s2 = g_norm;
   out.rms_norm = rms;
   out.features = used;

@@ -22,14 +22,15 @@ struct InitFrame {
 
 /// Tuning of the in-motion solve.
 struct DynamicInitOptions {
-  double gravity_m_s2{9.81};        ///< the magnitude the solved gravity must have
-  double gravity_tolerance{0.1};    ///< solved |g| off by more than this fraction = refused
-  int min_features{10};             ///< usable features needed
-  int min_observations{3};          ///< frames a feature must be seen in to be used
-  int max_features{60};             ///< the longest tracks are used (bounds the cost)
-  double min_parallax_rad{0.02};    ///< ray-angle spread a feature needs (depth observable)
-  double pixel_sigma_norm{0.0025};  ///< image noise, normalized (px / focal): the sigma floor
-  double max_rms_norm{0.02};        ///< worse mean fit (normalized) = a wrong model: refused
+  double gravity_m_s2{9.81};           ///< the magnitude the solved gravity must have
+  double gravity_tolerance{0.1};       ///< solved |g| off by more than this fraction = refused
+  int min_features{10};                ///< usable features needed
+  int min_observations{3};             ///< frames a feature must be seen in to be used
+  int max_features{60};                ///< the longest tracks are used (bounds the cost)
+  double min_parallax_rad{0.02};       ///< ray-angle spread a feature needs (depth observable)
+  double pixel_sigma_norm{0.0025};     ///< image noise, normalized (px / focal): the sigma floor
+  double max_rms_norm{0.02};           ///< worse mean fit (normalized) = a wrong model: refused
+  double max_velocity_sigma_m_s{0.3};  ///< less certain = not observable (a constant velocity)
 };
 
 /// The state the solve found, at the window's last frame.

@@ -94,7 +94,13 @@ struct VioEngine::Impl {
     // slow rotation of the init window (a real path's attitude jitter), and the image then
     // never looks still, so no ZUPT ever corrects it. Remove the rotation the bias uncertainty
     // allows (k sigma over the span), fitted to the image; more than that is motion.
-    const Vec3 delta = bias_rotation(ref);
+    return motion_quantile_px(bias_rotation(ref));
+  }
+
+  // The zupt_span_quantile of the residual_px motions [px] once the extra camera rotation
+  // `delta` is removed (residual_px not empty).
+  [[nodiscard]] double motion_quantile_px(const Vec3& delta) const {
+    const MsckfOptions& f = options.filter;
     std::vector<double> motion_px;
     motion_px.reserve(residual_px.size());
     for (size_t i = 0; i < residual_px.size(); ++i) {
@@ -275,7 +281,7 @@ struct VioEngine::Impl {
   }
 
   // Static (still) or in-motion initialisation from the IMU window ending at t_ns.
-  bool try_initialize(int64_t t_ns) {
+  bool try_initialize(const TrackedFrame& tracked, int64_t t_ns) {
     const MsckfOptions& f = options.filter;
     const auto window_ns = static_cast<int64_t>(f.init_window_s * 1e9);
     std::vector<const ImuSample*> win;
@@ -297,7 +303,13 @@ struct VioEngine::Impl {
     double a_var = 0.0;
     for (const ImuSample* s : win) a_var += (s->accel_m_s2 - a_mean).squaredNorm();
     const double a_std = std::sqrt(a_var / count);
-    const bool still = a_std < f.init_still_accel_std_m_s2 && w_mean.norm() < 0.05;
+    // An IMU cannot tell rest from a constant velocity; the image can. A cruise taken for rest
+    // would start at v = 0 with a rest's confidence (a corridor joined at 1.4 m/s: scale 0.2).
+    bool still = a_std < f.init_still_accel_std_m_s2 && w_mean.norm() < 0.05;
+    if (still) {
+      const std::optional<double> moved_px = init_image_motion_px(tracked, t_ns, window_ns);
+      if (moved_px && *moved_px > f.zupt_max_span_disparity_px) still = false;
+    }
     ImuState state;
     state.t_ns = t_ns;
     state.R_world_body = attitude_from_specific_force(a_mean);
@@ -357,6 +369,37 @@ struct VioEngine::Impl {
     return true;
   }
 
+  // The image motion [px] over the init window as the ZUPT's span test judges it: the raw
+  // gyro's rotation removed, and as much more as a still init's bias uncertainty allows,
+  // fitted to the image (the window may hold a slow turn the bias will take). nullopt with too
+  // few features seen at both ends.
+  [[nodiscard]] std::optional<double> init_image_motion_px(const TrackedFrame& tracked,
+                                                           int64_t t_ns, int64_t window_ns) {
+    const MsckfOptions& f = options.filter;
+    const auto ref = std::find_if(init_frames.begin(), init_frames.end(),
+                                  [&](const InitFrame& x) { return x.t_ns >= t_ns - window_ns; });
+    if (ref == init_frames.end() || ref->t_ns >= t_ns) return std::nullopt;
+    const auto R_ref = raw_attitude(ref->t_ns);
+    const auto R_cur = raw_attitude(t_ns);
+    if (!R_ref || !R_cur) return std::nullopt;
+    SeenFrame before;
+    before.xy.reserve(ref->features.size());
+    for (const auto& [id, xy_ref] : ref->features) before.xy.emplace(id, xy_ref);
+    const Mat3& R_bc = camera.T_body_cam.linear();
+    derotated_residuals(tracked, before, R_bc.transpose() * R_cur->transpose() * *R_ref * R_bc);
+    if (residual_px.size() < static_cast<size_t>(std::max(1, f.zupt_min_span_features))) {
+      return std::nullopt;
+    }
+    const double span_s = 1e-9 * static_cast<double>(t_ns - ref->t_ns);
+    const double max_rad =
+        f.init_image_rotation_sigmas * f.init_still_gyro_bias_sigma_rad_s * span_s;
+    const auto [A, b] = rotation_normal_equations();
+    Vec3 delta = A.ldlt().solve(b);
+    if (!delta.allFinite()) delta.setZero();
+    if (delta.norm() > max_rad) delta *= max_rad / std::max(delta.norm(), 1e-12);
+    return motion_quantile_px(delta);
+  }
+
   // Velocity and attitude from the frames before init and the IMU under them.
   [[nodiscard]] Result<DynamicInitResult> solve_in_motion() const {
     const MsckfOptions& f = options.filter;
@@ -408,7 +451,7 @@ struct VioEngine::Impl {
     ++frame_id;
     if (!filter.initialized()) {
       remember_init_frame(tracked, t_imu_ns);
-      if (!try_initialize(t_imu_ns)) {
+      if (!try_initialize(tracked, t_imu_ns)) {
         trim_imu(t_imu_ns);
         return std::nullopt;
       }

@@ -48,6 +48,8 @@ struct MsckfOptions {
   double init_attitude_sigma_rad{0.02};        ///< initial roll/pitch std when still
   double init_attitude_sigma_moving_rad{0.08};  ///< roll/pitch std in motion (accel not gravity)
   double init_gyro_bias_sigma_rad_s{0.01};      ///< initial gyro bias std (in-motion init)
+  double init_image_rotation_sigmas{
+      3.0};  ///< still init: image rotation against the gyro fitted out, in bias sigmas
   bool dynamic_init_solve{true};         ///< in motion: solve velocity and gravity from the tracks
   double dynamic_init_window_s{1.0};     ///< frames (and IMU) that solve uses [s]
   int dynamic_init_attempts{10};         ///< failed solves before the v = 0 ± sigma fallback

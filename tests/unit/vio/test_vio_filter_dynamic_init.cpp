@@ -148,6 +148,22 @@ TEST(DynamicInit, RefusesAWindowWithoutParallax) {
   EXPECT_NE(solved.error().message.find("parallax"), std::string::npos) << solved.error().message;
 }
 
+TEST(DynamicInit, RefusesAConstantVelocity) {
+  MotionRig rig;
+  rig.a_world = Vec3::Zero();
+  rig.a_wave = Vec3::Zero();  // cruising: the scene and the speed scale together
+  rig.pixel_sigma_norm = 1.0 / 450.0;
+  const auto solved =
+      solve_dynamic_init(rig.frames(1.0), rig.imu(1.1), rig.T_body_cam, DynamicInitOptions{});
+  // Refused one way or the other (no depth keeps its sign, or the velocity's sigma is huge):
+  // never a speed made up.
+  ASSERT_FALSE(solved.has_value()) << solved->velocity_sigma_m_s;
+  const std::string& why = solved.error().message;
+  EXPECT_TRUE(why.find("not observable") != std::string::npos ||
+              why.find("positive depth") != std::string::npos)
+      << why;
+}
+
 TEST(DynamicInit, RefusesAnAccelerometerWhoseGravityDoesNotFit) {
   MotionRig rig;
   rig.accel_scale = 1.3;
@@ -166,7 +182,8 @@ TEST(DynamicInit, RefusesFramesTheImuDoesNotCover) {
 }
 
 // The engine started in motion: its first estimate's velocity, with the solve and without.
-std::optional<VioEstimate> first_estimate_in_motion(bool solve, MotionRig& rig, double* t_out) {
+std::optional<VioEstimate> first_estimate_in_motion(bool solve, MotionRig& rig, double* t_out,
+                                                    bool expect_solved = true) {
   VioOptions options;
   options.filter.dynamic_init_solve = solve;
   CameraCalibration camera;
@@ -193,7 +210,8 @@ std::optional<VioEstimate> first_estimate_in_motion(bool solve, MotionRig& rig, 
     tracked.mean_parallax_px = 10.0;
     if (auto est = engine->add_tracked(tracked)) {
       *t_out = 1e-9 * static_cast<double>(est->t_ns - kStart);
-      EXPECT_EQ(engine->solved_inits(), solve ? 1 : 0) << engine->last_init_error();
+      EXPECT_EQ(engine->solved_inits(), solve && expect_solved ? 1 : 0)
+          << engine->last_init_error();
       return est;
     }
   }
@@ -216,6 +234,23 @@ TEST(Initialization, InMotionInitSolvesTheVelocityAZeroGuessLacks) {
   const auto zero_guess = first_estimate_in_motion(false, rig2, &t_s);
   ASSERT_TRUE(zero_guess.has_value());
   EXPECT_LT(zero_guess->v_world_m_s.norm(), 0.2 * rig2.v(t_s).norm());
+}
+
+// Cruising straight at 1.5 m/s: the IMU reads exactly what it reads at rest. The image moves,
+// so the engine must not start with a rest's confidence in v = 0.
+TEST(Initialization, ACruiseTheImuTakesForRestIsNotInitialisedAsStill) {
+  MotionRig rig;
+  rig.v0_world = Vec3(1.5, 0.0, 0.0);
+  rig.a_world = Vec3::Zero();
+  rig.a_wave = Vec3::Zero();
+  rig.w_body = Vec3::Zero();
+  double t_s = 0.0;
+  const auto first = first_estimate_in_motion(true, rig, &t_s, /*expect_solved=*/false);
+  ASSERT_TRUE(first.has_value());
+  const double v_sigma = std::sqrt(first->velocity_covariance.trace() / 3.0);
+  const double v_err = (first->v_world_m_s - rig.v(t_s)).norm();
+  // Either it knows the speed or it knows it does not: never wrong by many of its sigmas.
+  EXPECT_LT(v_err, 3.0 * v_sigma) << "v " << first->v_world_m_s.transpose() << " sigma " << v_sigma;
 }
 
 }  // namespace
