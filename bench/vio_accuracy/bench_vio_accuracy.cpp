@@ -71,6 +71,7 @@ struct BenchOptions {
   double imu_hz{200.0};                         // IMU rate [Hz]
   bool quick{false};           // 1 seed, every sequence cut to 40 s (smoke test, not the table)
   double max_duration_s{0.0};  // every sequence cut to this (tuning experiments), 0 = full
+  double start_at_s{0.0};      // the engine joins this far in (an in-motion start), 0 = at start
   std::string trajectories{std::string(VN_SOURCE_DIR) + "/../shared/data/trajectories"};
   std::string trace;           // per-frame CSV of engine vs truth (diagnosis), "" = none
   int max_clones{0};           // engine window override (tuning experiments), 0 = engine default
@@ -84,6 +85,7 @@ struct BenchOptions {
   double zupt_max_gyro{0.0};  // engine ZUPT gyro gate override [rad/s], 0 = default
   int rate_update{-1};        // engine still-image gyro-bias update on (1) / off (0), < 0 = default
   double rate_trans_px{0.0};  // engine rate-update translation allowance override [px], 0 = default
+  int dynamic_init{-1};       // engine in-motion solve on (1) / off (0: v = 0 guess), < 0 = default
 };
 
 struct Sequence {
@@ -278,6 +280,7 @@ RunResult run_one(const BenchOptions& bo, const Sequence& seq, uint64_t seed) {
   if (bo.still_bg_sigma > 0.0) {
     vio_options.filter.init_still_gyro_bias_sigma_rad_s = bo.still_bg_sigma;
   }
+  if (bo.dynamic_init >= 0) vio_options.filter.dynamic_init_solve = bo.dynamic_init != 0;
   auto engine = vn::vio::VioEngine::create(vio_options, calib);
   if (!engine) {
     res.error = engine.error().message;
@@ -294,8 +297,10 @@ RunResult run_one(const BenchOptions& bo, const Sequence& seq, uint64_t seed) {
              "still,zref\n";
   }
   vn::sim::ImuTruthSample last_truth_imu;
-  const auto truth0 = sim->truth_at(sim->start_ns());
-  DeadReckoning dr(truth0.T_world_body, truth0.v_world_m_s, sim->start_ns());
+  // The engine (and the baseline) may join late: everything before is drained unseen.
+  const int64_t join_ns = sim->start_ns() + vn::s_to_ns(bo.start_at_s);
+  const auto truth0 = sim->truth_at(join_ns);
+  DeadReckoning dr(truth0.T_world_body, truth0.v_world_m_s, join_ns);
   std::vector<StampedPose> est;
   std::vector<StampedPose> gt;
   std::vector<StampedPose> imu_only;
@@ -305,8 +310,13 @@ RunResult run_one(const BenchOptions& bo, const Sequence& seq, uint64_t seed) {
   int64_t first_ns = -1;
   int64_t last_ns = -1;
   while (auto sf = sim->next_frame()) {  // rendering is not timed
-    ++res.frames;
     const int64_t t_imu = sf->frame.t_exposure_ns + shift_ns;
+    if (t_imu < join_ns) {
+      (void)sim->imu_truth_until(t_imu + imu_period_ns);
+      if (seq.range) (void)sim->range_until(t_imu);
+      continue;
+    }
+    ++res.frames;
     if (first_ns < 0) first_ns = sf->frame.t_exposure_ns;
     last_ns = sf->frame.t_exposure_ns;
     // What a driver would have delivered by the time the frame arrives: IMU a sample past the
@@ -505,6 +515,12 @@ int main(int argc, char** argv) {
   app.add_option("--camera-hz", bo.camera_hz, "camera rate [Hz]")->check(CLI::Range(1.0, 240.0));
   app.add_option("--imu-hz", bo.imu_hz, "IMU rate [Hz]")->check(CLI::Range(200.0, 1000.0));
   app.add_flag("--quick", bo.quick, "1 seed, 40 s per sequence (smoke test)");
+  app.add_option("--dynamic-init", bo.dynamic_init,
+                 "engine's in-motion solve: 1 on, 0 off (v = 0 guess) (< 0 = default)");
+  app.add_option("--start-at", bo.start_at_s,
+                 "the engine joins each sequence this many seconds in: an in-motion start "
+                 "(not the table)")
+      ->check(CLI::Range(0.0, 1e4));
   app.add_option("--max-duration", bo.max_duration_s,
                  "cut every sequence to this many seconds (0 = full; not the table)");
   app.add_option("--trajectories", bo.trajectories, "folder of real flight trajectories");
@@ -539,8 +555,10 @@ int main(int argc, char** argv) {
   }
   if (bo.quick && app.count("--seeds") == 0) bo.seeds = 1;
   std::vector<std::string> rest{argv[0]};
-  for (const auto& x : app.remaining()) rest.push_back(x);
+  const std::vector<std::string> remaining = app.remaining();
+  rest.insert(rest.end(), remaining.begin(), remaining.end());
   std::vector<char*> bargv;
+  bargv.reserve(rest.size());
   for (auto& x : rest) bargv.push_back(x.data());
   int bargc = static_cast<int>(bargv.size());
 
