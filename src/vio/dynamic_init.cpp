@@ -8,6 +8,8 @@
 #include <map>
 #include <optional>
 
+#include "vio/msckf.hpp"
+
 namespace vn::vio {
 namespace {
 
@@ -35,7 +37,8 @@ std::pair<Vec3, Vec3> imu_at(const std::vector<ImuSample>& imu, int64_t t_ns) {
           a.accel_m_s2 + u * (b.accel_m_s2 - a.accel_m_s2)};
 }
 
-// Midpoint integration over the samples and the frame times together.
+// The samples and the frame times integrated together, each step as the filter propagates
+// (integrate_imu with the step's mean rate and force), gravity left out: the solve finds it.
 std::vector<Preintegrated> preintegrate(const std::vector<ImuSample>& imu,
                                         const std::vector<int64_t>& t_frames_ns) {
   std::vector<int64_t> times(t_frames_ns);
@@ -48,23 +51,19 @@ std::vector<Preintegrated> preintegrate(const std::vector<ImuSample>& imu,
   times.erase(std::unique(times.begin(), times.end()), times.end());
   std::vector<Preintegrated> out;
   out.reserve(t_frames_ns.size());
-  Preintegrated cur;
+  ImuState cur;  // identity, at rest at the origin: the first frame's axes
   auto [w_prev, f_prev] = imu_at(imu, times.front());
   size_t next_frame = 0;
   for (size_t i = 0; i < times.size(); ++i) {
     if (i > 0) {
       const double dt = 1e-9 * static_cast<double>(times[i] - times[i - 1]);
       const auto [w, f] = imu_at(imu, times[i]);
-      const Mat3 R_next = cur.R_0k * exp_so3(0.5 * (w_prev + w) * dt);
-      const Vec3 f_mean = 0.5 * (cur.R_0k * f_prev + R_next * f);
-      cur.alpha += cur.beta * dt + 0.5 * f_mean * dt * dt;
-      cur.beta += f_mean * dt;
-      cur.R_0k = R_next;
+      cur = integrate_imu(cur, 0.5 * (w_prev + w), 0.5 * (f_prev + f), dt, 0.0);
       w_prev = w;
       f_prev = f;
     }
     while (next_frame < t_frames_ns.size() && t_frames_ns[next_frame] == times[i]) {
-      out.push_back(cur);
+      out.push_back({cur.R_world_body, cur.v_world_m_s, cur.p_world_m});
       ++next_frame;
     }
   }
