@@ -1,6 +1,8 @@
 #include "shim/ipc.hpp"
 
+#include <array>
 #include <cmath>
+#include <cstring>
 #include <exception>
 #include <limits>
 #include <msgpack.hpp>
@@ -9,7 +11,31 @@
 namespace vn::shim {
 namespace {
 
-using Packer = msgpack::packer<msgpack::sbuffer>;
+// msgpack-c's pack_double writes an integral double as an integer, after checking
+// d <= double(UINT64_MAX) — which rounds to 2^64, so exactly 2^64 passes and its conversion to
+// uint64 is undefined (UBSan, found by fuzz_ipc_decode). The packer here writes that one value as
+// a float64 itself and leaves every other double to msgpack.
+class Packer : public msgpack::packer<msgpack::sbuffer> {
+ public:
+  explicit Packer(msgpack::sbuffer* buf) : msgpack::packer<msgpack::sbuffer>(buf), buf_(buf) {}
+  void pack_real(double d) {
+    if (d != 0x1p64) {
+      pack_double(d);
+      return;
+    }
+    uint64_t bits = 0;
+    std::memcpy(&bits, &d, sizeof bits);
+    std::array<char, 9> raw{};
+    raw[0] = static_cast<char>(0xcbu);  // float 64, big-endian
+    for (size_t i = 0; i < 8; ++i) {
+      raw[1 + i] = static_cast<char>((bits >> (56 - 8 * i)) & 0xffu);
+    }
+    buf_->write(raw.data(), raw.size());
+  }
+
+ private:
+  msgpack::sbuffer* buf_;
+};
 
 void pack_str(Packer& pk, std::string_view s) {
   pk.pack_str(static_cast<uint32_t>(s.size()));
@@ -20,12 +46,12 @@ template <std::size_t N>
 void pack_doubles(Packer& pk, std::string_view key, const std::array<double, N>& values) {
   pack_str(pk, key);
   pk.pack_array(static_cast<uint32_t>(N));
-  for (double v : values) pk.pack_double(v);
+  for (double v : values) pk.pack_real(v);
 }
 
 void pack_kv(Packer& pk, std::string_view key, double v) {
   pack_str(pk, key);
-  pk.pack_double(v);
+  pk.pack_real(v);
 }
 void pack_kv_i(Packer& pk, std::string_view key, int64_t v) {
   pack_str(pk, key);
@@ -65,7 +91,7 @@ void pack_body(Packer& pk, const Config& m) {
   pack_kv_u(pk, "height", m.intrinsics.height);
   pack_str(pk, "distortion_coeffs");
   pk.pack_array(static_cast<uint32_t>(m.intrinsics.distortion_coeffs.size()));
-  for (double v : m.intrinsics.distortion_coeffs) pk.pack_double(v);
+  for (double v : m.intrinsics.distortion_coeffs) pk.pack_real(v);
   pack_str(pk, "extrinsics");
   pk.pack_map(1);
   pack_doubles(pk, "T_cam_imu", m.T_cam_imu);

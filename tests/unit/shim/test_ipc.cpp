@@ -1,5 +1,7 @@
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cmath>
 #include <msgpack.hpp>
 
 #include "shim/ipc.hpp"
@@ -91,6 +93,25 @@ TEST(Ipc, ImuFramePoseAliveLogShutdownRoundTrip) {
   EXPECT_EQ(roundtrip(Alive{9, 1234}).rss_kb, 1234u);
   EXPECT_EQ(roundtrip(Log{"warn", "lost track"}).msg, "lost track");
   roundtrip(Shutdown{});
+}
+
+// msgpack-c writes integral doubles as integers and converts exactly 2^64 to uint64 on the way
+// (undefined; fuzz_ipc_decode found it): our encoder writes that value as a float64 and it
+// comes back as itself. Its neighbours and the largest exact integers still round-trip.
+TEST(Ipc, DoublesAtTheUint64BoundaryRoundTrip) {
+  const double two_64 = 0x1p64;
+  for (double v :
+       {two_64, std::nextafter(two_64, 0.0), std::nextafter(two_64, 1e30), -0x1p63, 0x1p53}) {
+    const auto i = roundtrip(Imu{7, {v, 0.0, -v}, {0.0, 0.0, 9.81}});
+    EXPECT_EQ(i.gyro[0], v);
+    EXPECT_EQ(i.gyro[2], -v);
+  }
+  // Byte for byte: 2^64 is a float64 (0xcb) on the wire, not an integer.
+  auto body = encode(Imu{7, {two_64, 0.0, 0.0}, {0.0, 0.0, 0.0}});
+  ASSERT_TRUE(body.has_value());
+  const std::vector<uint8_t> float64_two_64{0xcb, 0x43, 0xf0, 0, 0, 0, 0, 0, 0};
+  EXPECT_NE(std::search(body->begin(), body->end(), float64_two_64.begin(), float64_two_64.end()),
+            body->end());
 }
 
 TEST(Ipc, RejectsUnknownProtocolVersion) {
