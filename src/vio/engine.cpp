@@ -12,7 +12,6 @@
 #include "vio/dynamic_init.hpp"
 
 namespace vn::vio {
-namespace {}  // namespace
 
 struct VioEngine::Impl {
   VioOptions options;
