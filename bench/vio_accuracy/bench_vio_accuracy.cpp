@@ -85,6 +85,8 @@ struct BenchOptions {
   double zupt_max_gyro{0.0};  // engine ZUPT gyro gate override [rad/s], 0 = default
   int rate_update{-1};        // engine still-image gyro-bias update on (1) / off (0), < 0 = default
   double rate_trans_px{0.0};  // engine rate-update translation allowance override [px], 0 = default
+  int zupt_release{-1};       // drop pre-still clones when a still spell ends: 1 / 0, < 0 = default
+  int fej{-1};                // first-estimate Jacobians on (1) / off (0), < 0 = default
   int dynamic_init{-1};       // engine in-motion solve on (1) / off (0: v = 0 guess), < 0 = default
 };
 
@@ -280,6 +282,8 @@ RunResult run_one(const BenchOptions& bo, const Sequence& seq, uint64_t seed) {
   if (bo.still_bg_sigma > 0.0) {
     vio_options.filter.init_still_gyro_bias_sigma_rad_s = bo.still_bg_sigma;
   }
+  if (bo.zupt_release >= 0) vio_options.filter.zupt_release_clones = bo.zupt_release != 0;
+  if (bo.fej >= 0) vio_options.filter.first_estimate_jacobians = bo.fej != 0;
   if (bo.dynamic_init >= 0) vio_options.filter.dynamic_init_solve = bo.dynamic_init != 0;
   auto engine = vn::vio::VioEngine::create(vio_options, calib);
   if (!engine) {
@@ -294,7 +298,7 @@ RunResult run_one(const BenchOptions& bo, const Sequence& seq, uint64_t seed) {
     trace.open(path);
     trace << "t_s,px,py,pz,vx,vy,vz,ex,ey,ez,evx,evy,evz,feat,used,rej,upd,zupt,"
              "chi2,starved,state,resets,bgx,bgy,bgz,bax,bay,baz,tbgx,tbgy,tbgz,tbax,tbay,tbaz,"
-             "still,zref\n";
+             "still,zref,svx,svy,svz,sbax,sbay,sbaz,syaw\n";
   }
   vn::sim::ImuTruthSample last_truth_imu;
   // The engine (and the baseline) may join late: everything before is drained unseen.
@@ -341,11 +345,14 @@ RunResult run_one(const BenchOptions& bo, const Sequence& seq, uint64_t seed) {
       const Vec3 ev = out ? out->v_world_m_s : Vec3::Zero();
       const Vec3 bg = out ? out->gyro_bias_rad_s : Vec3::Zero();
       const Vec3 ba = out ? out->accel_bias_m_s2 : Vec3::Zero();
+      // Filter sigmas (velocity, accel bias, yaw): is the error within what the filter admits?
+      const auto& P = engine->filter().covariance();
+      auto sigma = [&](int i) { return P.rows() > i ? std::sqrt(std::max(P(i, i), 0.0)) : 0.0; };
       char line[1024];
       std::snprintf(line, sizeof line,
                     "%.3f,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%d,%d,"
                     "%d,%d,%d,%.3f,%d,%d,%d,%.5f,%.5f,%.5f,%.4f,%.4f,%.4f,%.5f,%.5f,%.5f,%.4f,%.4f,"
-                    "%.4f,%d,%d\n",
+                    "%.4f,%d,%d,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%.5f\n",
                     vn::ns_to_s(t_imu - sim->start_ns()), p.x(), p.y(), p.z(), tr.v_world_m_s.x(),
                     tr.v_world_m_s.y(), tr.v_world_m_s.z(), ep.x(), ep.y(), ep.z(), ev.x(), ev.y(),
                     ev.z(), out ? out->feature_count : 0, st.features_used, st.features_rejected,
@@ -355,7 +362,10 @@ RunResult run_one(const BenchOptions& bo, const Sequence& seq, uint64_t seed) {
                     last_truth_imu.gyro_bias_rad_s.x(), last_truth_imu.gyro_bias_rad_s.y(),
                     last_truth_imu.gyro_bias_rad_s.z(), last_truth_imu.accel_bias_m_s2.x(),
                     last_truth_imu.accel_bias_m_s2.y(), last_truth_imu.accel_bias_m_s2.z(),
-                    out && out->image_still ? 1 : 0, static_cast<int>(st.zupt_refused));
+                    out && out->image_still ? 1 : 0, static_cast<int>(st.zupt_refused),
+                    sigma(vn::vio::kVel), sigma(vn::vio::kVel + 1), sigma(vn::vio::kVel + 2),
+                    sigma(vn::vio::kBa), sigma(vn::vio::kBa + 1), sigma(vn::vio::kBa + 2),
+                    sigma(vn::vio::kTheta + 2));
       trace << line;
     }
     if (!out) continue;
@@ -515,6 +525,9 @@ int main(int argc, char** argv) {
   app.add_option("--camera-hz", bo.camera_hz, "camera rate [Hz]")->check(CLI::Range(1.0, 240.0));
   app.add_option("--imu-hz", bo.imu_hz, "IMU rate [Hz]")->check(CLI::Range(200.0, 1000.0));
   app.add_flag("--quick", bo.quick, "1 seed, 40 s per sequence (smoke test)");
+  app.add_option("--zupt-release", bo.zupt_release,
+                 "drop the clones from before a still spell when it ends: 1|0 (< 0 = default)");
+  app.add_option("--fej", bo.fej, "first-estimate Jacobians 1|0 (default: the engine's)");
   app.add_option("--dynamic-init", bo.dynamic_init,
                  "engine's in-motion solve: 1 on, 0 off (v = 0 guess) (< 0 = default)");
   app.add_option("--start-at", bo.start_at_s,

@@ -48,6 +48,9 @@ struct VioEngine::Impl {
   int frames_since_clone{0};            // frames since the last clone (clone_every_frames)
   double parallax_since_clone_px{0.0};  // summed mean feature motion since the last clone
   int zupt_gate_refusals{0};  // frames in a row whose ZUPT only its chi-square gate refused
+  int released_spells{0};     // still spells whose pre-spell clones were let go (diagnosis)
+  int zupt_run{0};            // frames in a row with a zero-velocity update
+  std::optional<SeenFrame> spell_start;  // the frame of the still spell's first ZUPT
   int reset_counter{0};
   // Frames seen before initialisation (in-motion solve), oldest first; IMU clock.
   std::deque<InitFrame> init_frames;
@@ -66,6 +69,8 @@ struct VioEngine::Impl {
     since_frame.clear();
     seen.clear();
     zupt_gate_refusals = 0;
+    zupt_run = 0;
+    spell_start.reset();
     frames_since_rate = 0;
     frames_since_clone = 0;
     parallax_since_clone_px = 0.0;
@@ -82,9 +87,15 @@ struct VioEngine::Impl {
   // this one; nullopt without that frame or with too few features seen in both.
   [[nodiscard]] std::optional<double> span_motion_px(const TrackedFrame& tracked,
                                                      const Mat3& R_world_cam, size_t back) {
-    const MsckfOptions& f = options.filter;
     if (back == 0 || seen.size() < back) return std::nullopt;
-    const SeenFrame& ref = seen[seen.size() - back];
+    return motion_since_px(tracked, R_world_cam, seen[seen.size() - back]);
+  }
+
+  // The same against any earlier frame `ref`.
+  [[nodiscard]] std::optional<double> motion_since_px(const TrackedFrame& tracked,
+                                                      const Mat3& R_world_cam,
+                                                      const SeenFrame& ref) {
+    const MsckfOptions& f = options.filter;
     derotated_residuals(tracked, ref, R_world_cam.transpose() * ref.R_world_cam);
     if (residual_px.size() < static_cast<size_t>(std::max(1, f.zupt_min_span_features))) {
       return std::nullopt;
@@ -473,6 +484,29 @@ struct VioEngine::Impl {
     } else {
       zupt_gate_refusals = 0;
     }
+    // No clone is taken during a still spell, so the window still holds the ones from before
+    // it, tied to the present by the ZUPTs' "no motion". A creep below the span test (a slow
+    // start: 0.1 m in 5 s) makes that tie wrong in one direction for seconds, which the
+    // per-frame ZUPT noise does not admit: the first updates after the spell would pin the
+    // velocity to the ZUPTs' rest, confidently. If the image moved over the whole spell, the
+    // spell's end lets those clones go; a hover that stayed put keeps them (its anchor). The
+    // bounds come from the hover test: its spells of 5 s and more moved ≤ 3.5 px, its shorter
+    // ones up to 6.2 px (2.1 s); the corridor's 9 s creep moved 9.2-9.6 px.
+    if (zupt) {
+      if (zupt_run++ == 0 && !seen.empty()) spell_start = seen.back();
+    } else {
+      if (options.filter.zupt_release_clones && spell_start &&
+          zupt_run >= std::max(1, options.filter.zupt_release_min_frames)) {
+        const Mat3 R_world_cam = filter.state().R_world_body * camera.T_body_cam.linear();
+        const auto moved = motion_since_px(tracked, R_world_cam, *spell_start);
+        if (moved && *moved > options.filter.zupt_release_motion_px) {
+          filter.marginalize_all_clones();
+          ++released_spells;
+        }
+      }
+      zupt_run = 0;
+      spell_start.reset();
+    }
     // The window's time span is what makes scale observable (the IMU's double integral against
     // the parallax); cloning every Nth frame stretches it at the same cost.
     // A downward camera low over the floor sees its tracks leave within a few frames: there
@@ -639,6 +673,10 @@ const std::string& VioEngine::last_init_error() const {
 
 int VioEngine::solved_inits() const {
   return impl_->solved_inits;
+}
+
+int VioEngine::released_still_spells() const {
+  return impl_->released_spells;
 }
 
 }  // namespace vn::vio

@@ -269,6 +269,8 @@ void MsckfFilter::initialize(const ImuState& state, const Mat15& covariance) {
   high_chi2_frames_ = 0;
   range_rejected_in_row_ = 0;
   zupt_this_frame_ = false;
+  fej_p_world_m_ = state.p_world_m;
+  fej_v_world_m_s_ = state.v_world_m_s;
   initialized_ = true;
 }
 
@@ -279,7 +281,17 @@ void MsckfFilter::propagate(const std::vector<ImuSample>& imu, int64_t t_ns) {
     const double dt = static_cast<double>(t_to - state_.t_ns) * 1e-9;
     const Vec3 w = gyro - state_.gyro_bias_rad_s;
     const Vec3 a = accel - state_.accel_bias_m_s2;
-    const Mat15 phi = imu_transition(state_, w, a, dt);
+    Mat15 phi = imu_transition(state_, w, a, dt);
+    const ImuState next = integrate_imu(state_, w, a, dt, options_.gravity_m_s2);
+    if (options_.first_estimate_jacobians) {
+      // Linearise at the propagated (pre-update) p, v, so that Φ carries the yaw nullspace
+      // (δθ = e3, δp = e3×p, δv = e3×v) of one step onto the next: without it each update's
+      // correction makes yaw look observable and the filter grows overconfident (Huang et al.).
+      const Vec3 g = gravity_vec(options_.gravity_m_s2);
+      phi.block<3, 3>(kPos, kTheta) =
+          -skew(next.p_world_m - fej_p_world_m_ - fej_v_world_m_s_ * dt - 0.5 * g * dt * dt);
+      phi.block<3, 3>(kVel, kTheta) = -skew(next.v_world_m_s - fej_v_world_m_s_ - g * dt);
+    }
     const Mat15 q = imu_process_noise(state_, phi, dt, options_);
     const auto n = P_.rows();
     const auto nc = n - kImuDim;
@@ -290,8 +302,10 @@ void MsckfFilter::propagate(const std::vector<ImuSample>& imu, int64_t t_ns) {
       P_.topRightCorner(kImuDim, nc) = Pic;
       P_.bottomLeftCorner(nc, kImuDim) = Pic.transpose();
     }
-    state_ = integrate_imu(state_, w, a, dt, options_.gravity_m_s2);
+    state_ = next;
     state_.t_ns = t_to;
+    fej_p_world_m_ = state_.p_world_m;
+    fej_v_world_m_s_ = state_.v_world_m_s;
   };
   for (const ImuSample& s : imu) {
     if (s.t_sample_ns <= state_.t_ns) {
@@ -337,7 +351,9 @@ void MsckfFilter::augment(uint64_t frame_id) {
   P_new.topRightCorner(n, kCloneDim) = JP.transpose();
   P_new.bottomRightCorner<kCloneDim, kCloneDim>() = JP * J.transpose();
   P_ = std::move(P_new);
-  clones_.push_back(Clone{frame_id, state_.t_ns, state_.R_world_body, state_.p_world_m});
+  // An update between the propagation and this clone moved the mean, not the linearisation point.
+  clones_.push_back(
+      Clone{frame_id, state_.t_ns, state_.R_world_body, state_.p_world_m, fej_p_world_m_});
 }
 
 int MsckfFilter::clone_index(uint64_t frame_id) const {
@@ -414,6 +430,12 @@ bool MsckfFilter::feature_jacobian(const Track& track, bool use_plane, MatX& H_o
     const auto h = project_point(clones_[static_cast<size_t>(idx[static_cast<size_t>(j)])],
                                  T_body_cam_, *p_f, &Hc, &Hf);
     if (!h) return false;
+    if (options_.first_estimate_jacobians) {
+      // ∂/∂δθ = Hf·[p_f − p_c]×, taken at the clone's first estimate (the point its yaw
+      // nullspace e3×p was propagated to); the residual stays at the current estimate.
+      const Clone& c = clones_[static_cast<size_t>(idx[static_cast<size_t>(j)])];
+      Hc.leftCols<3>() += Hf * skew(c.p_world_m - c.p_first_world_m);
+    }
     H_x.block<2, 6>(2 * j, kImuDim + kCloneDim * idx[static_cast<size_t>(j)]) = Hc;
     H_f.block<2, 3>(2 * j, 0) = Hf;
     r.segment<2>(2 * j) = xy[static_cast<size_t>(j)] - *h;
@@ -615,6 +637,10 @@ bool MsckfFilter::gyro_bias_update(const Vec3& gyro_bias_rad_s, double sigma_rad
   ekf_update(H, r, var);
   ++stats_.rate_updates;
   return true;
+}
+
+void MsckfFilter::marginalize_all_clones() {
+  while (!clones_.empty()) marginalize_oldest();
 }
 
 bool MsckfFilter::range_update(const RangeReading& reading) {

@@ -33,19 +33,21 @@ struct MsckfOptions {
   double max_triangulation_rms_px{5.0};  ///< tracks whose triangulation fits worse are dropped
   double min_ray_angle_rad{0.01};        ///< tracks with less parallax are not triangulated
   double chi2_multiplier{1.0};           ///< scales the 95% chi-square gate (>1 looser)
-  bool ground_plane{true};               ///< with a range floor, downward tracks lie on it
-  double ground_plane_sigma_m{0.05};     ///< how flat the floor is assumed to be [m]
-  double ground_plane_min_down{0.7};     ///< camera axis·(−world z) needed to use the floor
-  double min_depth_m{0.1};               ///< triangulated points nearer than this are rejected
-  double max_depth_m{60.0};              ///< farther than this are rejected (no parallax)
-  double init_still_accel_std_m_s2{0.15};      ///< accel std below this over the window = still
-  double init_window_s{0.5};                   ///< IMU window averaged for init [s]
-  bool dynamic_init{true};                     ///< allow in-motion init (gravity from accel mean)
-  double init_position_sigma_m{1e-3};          ///< initial position std (world origin is arbitrary)
-  double init_yaw_sigma_rad{1e-3};             ///< initial yaw std (yaw 0 defines the world x axis)
-  double init_velocity_sigma_m_s{0.05};        ///< initial velocity std when still
-  double init_velocity_sigma_moving_m_s{1.0};  ///< initial velocity std for in-motion init
-  double init_attitude_sigma_rad{0.02};        ///< initial roll/pitch std when still
+  bool first_estimate_jacobians{
+      false};  ///< FEJ: updates add no yaw information (consistency); not better measured yet
+  bool ground_plane{true};                 ///< with a range floor, downward tracks lie on it
+  double ground_plane_sigma_m{0.05};       ///< how flat the floor is assumed to be [m]
+  double ground_plane_min_down{0.7};       ///< camera axis·(−world z) needed to use the floor
+  double min_depth_m{0.1};                 ///< triangulated points nearer than this are rejected
+  double max_depth_m{60.0};                ///< farther than this are rejected (no parallax)
+  double init_still_accel_std_m_s2{0.15};  ///< accel std below this over the window = still
+  double init_window_s{0.5};               ///< IMU window averaged for init [s]
+  bool dynamic_init{true};                 ///< allow in-motion init (gravity from accel mean)
+  double init_position_sigma_m{1e-3};      ///< initial position std (world origin is arbitrary)
+  double init_yaw_sigma_rad{1e-3};         ///< initial yaw std (yaw 0 defines the world x axis)
+  double init_velocity_sigma_m_s{0.05};    ///< initial velocity std when still
+  double init_velocity_sigma_moving_m_s{1.0};   ///< initial velocity std for in-motion init
+  double init_attitude_sigma_rad{0.02};         ///< initial roll/pitch std when still
   double init_attitude_sigma_moving_rad{0.08};  ///< roll/pitch std in motion (accel not gravity)
   double init_gyro_bias_sigma_rad_s{0.01};      ///< initial gyro bias std (in-motion init)
   double init_image_rotation_sigmas{
@@ -71,7 +73,11 @@ struct MsckfOptions {
   int zupt_min_span_features{10};         ///< features seen at both ends of the span needed
   double zupt_chi2_multiplier{1.0};       ///< gate of the zero-velocity test
   double zupt_velocity_sigma_m_s{
-      0.05};                 ///< "still" admits a hover's ±5 cm/s (the image test's size)
+      0.05};                         ///< "still" admits a hover's ±5 cm/s (the image test's size)
+  bool zupt_release_clones{true};    ///< a long still spell ends having moved: drop older clones
+  int zupt_release_min_frames{100};  ///< "long": ZUPTs in a row (a hover's short spells are not)
+  double zupt_release_motion_px{
+      5.0};  ///< "moved": derotated feature motion over the spell, at zupt_span_quantile
   int zupt_force_after{10};  ///< gate refusals in a row, image still for 2 spans: velocity is wrong
   bool rate_update{true};    ///< a still image span measures the gyro bias against the raw gyro
   double rate_update_translation_px{
@@ -135,6 +141,7 @@ struct Clone {
   int64_t t_ns{0};                      ///< IMU-clock time
   Mat3 R_world_body{Mat3::Identity()};  ///< attitude at the frame
   Vec3 p_world_m{Vec3::Zero()};         ///< position at the frame
+  Vec3 p_first_world_m{Vec3::Zero()};   ///< position as first estimated (FEJ linearisation)
 };
 
 /// Camera pose of a clone: T_world_cam = T_world_body · T_body_cam.
@@ -219,6 +226,9 @@ class MsckfFilter {
   /// Gyro bias measured outside the filter (a still image span against the raw gyro), with an
   /// isotropic sigma; returns whether it passed its gate and was applied.
   bool gyro_bias_update(const Vec3& gyro_bias_rad_s, double sigma_rad_s);
+  /// Marginalises every clone (and the tracks' observations in them): their relation to the
+  /// current pose rests on updates that may have been wrong in a correlated way (a still spell).
+  void marginalize_all_clones();
   /// Height over a flat floor from a downward range reading (floor learnt from the first one).
   bool range_update(const RangeReading& reading);
   /// Divergence test after a frame.
@@ -269,6 +279,9 @@ class MsckfFilter {
   int high_chi2_frames_{0};
   int range_rejected_in_row_{0};
   bool zupt_this_frame_{false};
+  // Position and velocity as propagated, before any update: the FEJ linearisation point.
+  Vec3 fej_p_world_m_{Vec3::Zero()};
+  Vec3 fej_v_world_m_s_{Vec3::Zero()};
 };
 
 }  // namespace vn::vio

@@ -385,6 +385,82 @@ TEST(Update, WindowSlidesAndGatesAnOutlierTrack) {
   EXPECT_EQ(filter.check_divergence(), Divergence::kNone);
 }
 
+// Information the filter holds about a rotation of the whole world about gravity (yaw), which
+// no camera or IMU can observe: Nᵀ P⁻¹ N, N = (δθ = e3, δp = e3×p, δv = e3×v) on the IMU and
+// (e3, e3×p) on each clone, all at the points the Jacobians were taken (after a propagation the
+// IMU's p, v are its first estimates; a clone's is its p_first_world_m).
+double yaw_information(const MsckfFilter& filter) {
+  const Vec3 e3 = Vec3::UnitZ();
+  const ImuState& s = filter.state();
+  VecX N = VecX::Zero(filter.covariance().rows());
+  N.segment<3>(kTheta) = e3;
+  N.segment<3>(kPos) = e3.cross(s.p_world_m);
+  N.segment<3>(kVel) = e3.cross(s.v_world_m_s);
+  for (size_t i = 0; i < filter.clones().size(); ++i) {
+    const auto o = static_cast<Eigen::Index>(kImuDim + kCloneDim * i);
+    N.segment<3>(o) = e3;
+    N.segment<3>(o + 3) = e3.cross(filter.clones()[i].p_first_world_m);
+  }
+  return N.dot(filter.covariance().ldlt().solve(N));
+}
+
+// Yaw information after flying the scene's window `frames` frames with a velocity error the
+// updates correct; `first` is that information after the first propagation.
+double yaw_information_after_updates(bool fej, double& first) {
+  const Scene scene;
+  MsckfOptions options;
+  options.max_clones = 5;  // the window slides: an update every frame from frame 6 on
+  options.first_estimate_jacobians = fej;
+  MsckfFilter filter(options, scene.T_body_cam);
+  ImuState s0;
+  s0.t_ns = kStart;
+  s0.p_world_m = scene.p0;
+  s0.v_world_m_s = scene.v_true + Vec3(0.08, -0.06, 0.03);
+  Mat15 P = Mat15::Identity() * 1e-6;
+  P(kTheta + 2, kTheta + 2) = 1e-2;  // yaw 0.1 rad: room to gain (spurious) information
+  P.block<3, 3>(kPos, kPos) = Mat3::Identity() * 1e-4;
+  P.block<3, 3>(kVel, kVel) = Mat3::Identity() * 0.01;
+  P.block<3, 3>(kBa, kBa) = Mat3::Identity() * 1e-4;
+  filter.initialize(s0, P);
+  int64_t t_imu = kStart;
+  double last = 0.0;
+  for (uint64_t frame = 1; frame <= 16; ++frame) {
+    const int64_t t_frame = kStart + static_cast<int64_t>(frame - 1) * 50'000'000;
+    std::vector<ImuSample> samples;
+    for (; t_imu <= t_frame; t_imu += 5'000'000) samples.push_back(scene.imu(t_imu));
+    filter.propagate(samples, t_frame);
+    // Before the clone: a fresh clone is a copy of the IMU pose and makes P singular.
+    last = yaw_information(filter);
+    if (frame == 1) first = last;
+    filter.augment(frame);
+    Clone truth;
+    truth.p_world_m = scene.position(static_cast<double>(t_frame - kStart) * 1e-9);
+    std::vector<Vec2> xy;
+    for (const Vec3& p : scene.points)
+      xy.push_back(*project_point(truth, scene.T_body_cam, p, nullptr, nullptr));
+    // Each point is a new track every 4 frames, staggered: some tracks end at every frame.
+    std::vector<uint64_t> ids(scene.points.size());
+    for (size_t i = 0; i < ids.size(); ++i) ids[i] = 100 + i + 1000 * ((frame + i) / 4);
+    filter.update_features(frame, ids, xy, true);
+  }
+  EXPECT_GT(filter.stats().feature_updates, 10);
+  // Short tracks (4 frames): the updates correct, slowly (0.104 m/s → 0.06 m/s either way).
+  EXPECT_LT((filter.state().v_world_m_s - scene.velocity(0.75)).norm(), 0.07);
+  return last;
+}
+
+TEST(Consistency, FirstEstimateJacobiansGainNoYawInformationFromUpdates) {
+  // With FEJ the updates' Jacobians and the propagation share one linearisation point per state,
+  // so the feature updates add no information along the yaw direction (process noise only
+  // removes some). Linearised at the corrected means, each correction makes yaw look observed.
+  double first_fej = 0.0;
+  const double fej = yaw_information_after_updates(true, first_fej);
+  EXPECT_LE(fej, first_fej * 1.001) << "first " << first_fej << " last " << fej;
+  double first_plain = 0.0;
+  const double plain = yaw_information_after_updates(false, first_plain);
+  EXPECT_GT(plain, first_plain * 1.5) << "first " << first_plain << " last " << plain;
+}
+
 // Engine-level helpers: a still IMU with a tilt and biases, frames with fixed features.
 struct StillRig {
   Mat3 R_world_body = rpy(0.08, -0.05, 0.0);

@@ -231,6 +231,139 @@ TEST(Zupt, StopsAsSoonAsTheVehicleSetsOffGently) {
   EXPECT_GT(zupts_with(spike_only, setting_off(Vec3::UnitX(), 0.2, 2.0), 3.0, 2.0 + 0.05), 0);
 }
 
+// A forward camera (body x) in a corridor (walls at y = ±1.5 m, floor 1.3 m below, ceiling
+// 1.3 m above, 2-40 m ahead), the level body setting off along x from t = 2 s as gently as
+// the corridor run does: its acceleration ramps up at `jerk_m_s3`.
+struct CorridorCreep {
+  double jerk_m_s3{0.004};
+  double start_s{2.0};
+  int64_t t_imu{kStart};
+  std::vector<Vec3> points;
+  Mat3 R_body_cam;
+  CorridorCreep() {
+    R_body_cam.col(0) = Vec3(0, -1, 0);
+    R_body_cam.col(1) = Vec3(0, 0, -1);
+    R_body_cam.col(2) = Vec3(1, 0, 0);
+    for (int i = 0; i < 30; ++i) {
+      const double x = 2.0 + 38.0 * std::pow(static_cast<double>(i) / 29.0, 2.0);
+      for (const double y : {-1.5, 1.5}) {
+        points.emplace_back(x, y, -0.6);
+        points.emplace_back(x, y, 0.6);
+      }
+      for (const double y : {-0.5, 0.5}) {  // symmetric: the expansion fits no rotation
+        points.emplace_back(x, y, -1.3);
+        points.emplace_back(x, y, 1.3);
+      }
+    }
+  }
+  [[nodiscard]] CameraCalibration calibration() const {
+    CameraCalibration c;
+    c.T_body_cam.linear() = R_body_cam;
+    return c;
+  }
+  [[nodiscard]] double moving_s(double t_s) const { return std::max(0.0, t_s - start_s); }
+  [[nodiscard]] double x(double t_s) const { return jerk_m_s3 * std::pow(moving_s(t_s), 3) / 6.0; }
+  [[nodiscard]] double speed(double t_s) const {
+    return 0.5 * jerk_m_s3 * moving_s(t_s) * moving_s(t_s);
+  }
+  void feed_imu(VioEngine& engine, int64_t until_ns) {
+    for (; t_imu <= until_ns; t_imu += kImuNs) {
+      ImuSample s;
+      s.t_sample_ns = t_imu;
+      const double t_s = 1e-9 * static_cast<double>(t_imu - kStart);
+      s.accel_m_s2 = Vec3(jerk_m_s3 * moving_s(t_s), 0, kG);
+      engine.add_imu(s);
+    }
+  }
+  [[nodiscard]] TrackedFrame frame(int64_t t_ns) const {
+    TrackedFrame f;
+    f.t_cam_ns = t_ns;
+    const double t_s = 1e-9 * static_cast<double>(t_ns - kStart);
+    const double t_prev = t_s - 1e-9 * static_cast<double>(kFrameNs);
+    double parallax = 0.0;
+    auto project = [&](const Vec3& p, double at_s) {
+      const Vec3 c = R_body_cam.transpose() * (p - Vec3(x(at_s), 0, 0));
+      return Vec2(c.head<2>() / c.z());
+    };
+    for (size_t i = 0; i < points.size(); ++i) {
+      FeatureObservation o;
+      o.id = i + 1;
+      o.xy_norm = project(points[i], t_s);
+      if (std::abs(o.xy_norm.x()) > 0.8 || std::abs(o.xy_norm.y()) > 0.6) continue;  // out of view
+      o.px = Vec2(320 + 400 * o.xy_norm.x(), 240 + 400 * o.xy_norm.y());
+      parallax += 400.0 * (o.xy_norm - project(points[i], t_prev)).norm();
+      f.features.push_back(o);
+    }
+    f.mean_parallax_px = parallax / static_cast<double>(std::max<size_t>(1, f.features.size()));
+    return f;
+  }
+};
+
+// What a creep the image test takes for rest leaves behind: the ZUPTs it got, and the largest
+// velocity error in the filter's own sigmas (worst axis) from 1 s after the last ZUPT on.
+struct CreepOutcome {
+  int zupts_while_creeping{0};
+  double max_sigmas_after{0.0};
+  int released_spells{0};  // still spells that ended moved (their older clones let go)
+};
+CreepOutcome creep(const VioOptions& options, double jerk_m_s3 = CorridorCreep{}.jerk_m_s3,
+                   double duration_s = 14.0) {
+  CorridorCreep rig;
+  rig.jerk_m_s3 = jerk_m_s3;
+  CreepOutcome out;
+  auto engine = VioEngine::create(options, rig.calibration());
+  EXPECT_TRUE(engine.has_value());
+  if (!engine) return out;
+  int zupts_at_start = -1;
+  int64_t last_zupt_ns = 0;
+  int last_count = 0;
+  for (int64_t t = kStart; t < kStart + static_cast<int64_t>(duration_s * 1e9); t += kFrameNs) {
+    rig.feed_imu(*engine, t);
+    const auto est = engine->add_tracked(rig.frame(t));
+    const int count = engine->filter().stats().zupt_updates;
+    const double t_s = 1e-9 * static_cast<double>(t - kStart);
+    if (zupts_at_start < 0 && t_s >= rig.start_s) zupts_at_start = count;
+    if (count != last_count) last_zupt_ns = t;
+    last_count = count;
+    if (!est) continue;
+    const Vec3 err = est->v_world_m_s - Vec3(rig.speed(t_s), 0, 0);
+    const Mat3 P = engine->filter().covariance().block<3, 3>(kVel, kVel);
+    if (t_s < rig.start_s || t - last_zupt_ns < 1'000'000'000) continue;
+    for (int i = 0; i < 3; ++i) {
+      out.max_sigmas_after = std::max(out.max_sigmas_after, std::abs(err(i)) / std::sqrt(P(i, i)));
+    }
+  }
+  out.zupts_while_creeping = last_count - std::max(zupts_at_start, 0);
+  out.released_spells = engine->released_still_spells();
+  EXPECT_EQ(engine->reset_counter(), 0);
+  return out;
+}
+
+TEST(Zupt, ACreepTakenForRestLeavesNoOverconfidentVelocity) {
+  // The ZUPTs say "no motion" for 5.5 s while the vehicle creeps 0.1 m: clones from before
+  // that still spell tie the first updates to that wrong "no displacement" and pin the
+  // velocity, confidently, far below the truth (50 sigmas). The engine marginalises them when
+  // the spell ends. What the spell taught the filter is still wrong (it took the ramping
+  // specific force for a tilt from a gyro bias of 4e-4 rad/s, and the velocity stays low), but
+  // within the sigmas it admits, give or take: 4.8 at worst here.
+  const CreepOutcome with = creep(VioOptions{});
+  EXPECT_GT(with.zupts_while_creeping, 80);  // the creep was taken for rest (4 s and more)
+  EXPECT_EQ(with.released_spells, 1);
+  EXPECT_LT(with.max_sigmas_after, 6.0);
+  // Control: keeping those clones.
+  VioOptions keep;
+  keep.filter.zupt_release_clones = false;
+  const CreepOutcome without = creep(keep);
+  EXPECT_GT(without.zupts_while_creeping, 80);
+  EXPECT_EQ(without.released_spells, 0);
+  EXPECT_GT(without.max_sigmas_after, 20.0);
+  // A brisk start (the frame-mean accelerometer gate ends the spell within a frame or two)
+  // leaves the image where the spell began: its clones are kept.
+  const CreepOutcome brisk = creep(VioOptions{}, 0.5, 4.0);
+  EXPECT_LT(brisk.zupts_while_creeping, 5);
+  EXPECT_EQ(brisk.released_spells, 0);
+}
+
 TEST(Divergence, HoverWithoutParallaxOrZuptIsNotStarvation) {
   // Plenty of tracked features that cannot be triangulated (no baseline) is a hover: no
   // update, state degraded, but no reset. A blind camera still resets
