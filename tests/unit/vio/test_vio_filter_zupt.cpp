@@ -7,6 +7,7 @@
 #include <optional>
 #include <vector>
 
+#include "sim/camera_model.hpp"
 #include "vio/engine.hpp"
 #include "vio/msckf.hpp"
 
@@ -239,11 +240,8 @@ struct CorridorCreep {
   double start_s{2.0};
   int64_t t_imu{kStart};
   std::vector<Vec3> points;
-  Mat3 R_body_cam;
+  Mat3 R_body_cam{sim::forward_T_body_cam().linear()};
   CorridorCreep() {
-    R_body_cam.col(0) = Vec3(0, -1, 0);
-    R_body_cam.col(1) = Vec3(0, 0, -1);
-    R_body_cam.col(2) = Vec3(1, 0, 0);
     for (int i = 0; i < 30; ++i) {
       const double x = 2.0 + 38.0 * std::pow(static_cast<double>(i) / 29.0, 2.0);
       for (const double y : {-1.5, 1.5}) {
@@ -325,10 +323,9 @@ CreepOutcome creep(const VioOptions& options, double jerk_m_s3 = CorridorCreep{}
     if (zupts_at_start < 0 && t_s >= rig.start_s) zupts_at_start = count;
     if (count != last_count) last_zupt_ns = t;
     last_count = count;
-    if (!est) continue;
+    if (!est || t_s < rig.start_s || t - last_zupt_ns < 1'000'000'000) continue;
     const Vec3 err = est->v_world_m_s - Vec3(rig.speed(t_s), 0, 0);
     const Mat3 P = engine->filter().covariance().block<3, 3>(kVel, kVel);
-    if (t_s < rig.start_s || t - last_zupt_ns < 1'000'000'000) continue;
     for (int i = 0; i < 3; ++i) {
       out.max_sigmas_after = std::max(out.max_sigmas_after, std::abs(err(i)) / std::sqrt(P(i, i)));
     }
