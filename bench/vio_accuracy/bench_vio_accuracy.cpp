@@ -37,8 +37,10 @@
 #include <memory>
 #include <opencv2/core/utility.hpp>
 #include <optional>
+#include <random>
 #include <sstream>
 #include <string>
+#include <unordered_map>
 #include <vector>
 
 #include "app/replay.hpp"
@@ -86,8 +88,14 @@ struct BenchOptions {
   int rate_update{-1};        // engine still-image gyro-bias update on (1) / off (0), < 0 = default
   double rate_trans_px{0.0};  // engine rate-update translation allowance override [px], 0 = default
   int zupt_release{-1};       // drop pre-still clones when a still spell ends: 1 / 0, < 0 = default
+  int clahe{-1};              // front end's CLAHE on low-contrast images 1 / 0, < 0 = default
   int fej{-1};                // first-estimate Jacobians on (1) / off (0), < 0 = default
   int dynamic_init{-1};       // engine in-motion solve on (1) / off (0: v = 0 guess), < 0 = default
+  std::string tracks{"klt"};  // what the filter sees: klt (the front end) | truth (diagnosis)
+  double truth_noise_px{0.0};   // truth tracks: white pixel noise added per observation [px]
+  bool track_stats{false};      // measure the front end's tracks against the truth, by age
+  double imu_noise_scale{1.0};  // simulated IMU noise densities and bias walks × this (diagnosis)
+  double imu_bias_scale{1.0};   // simulated IMU initial biases × this (diagnosis)
 };
 
 struct Sequence {
@@ -116,6 +124,7 @@ struct RunResult {
   bool failed_state{false};
   double rtf{kNaN};
   double imu_only_ate_m{kNaN};
+  std::string track_stats;  // --track-stats: the front end's error by track age
   [[nodiscard]] bool diverged() const {
     return resets > 0 || failed_state || !(ate_max_m < 2.0) || outputs == 0;
   }
@@ -123,6 +132,125 @@ struct RunResult {
 
 std::vector<RunResult> g_results;
 std::vector<std::string> g_notes;
+
+// Ground truth for the front end's tracks (diagnosis). A track's landmark is where the ray of
+// its first observation meets the scene from the true camera pose; each later observation is
+// compared with that landmark's true projection. The error at age k is therefore relative to
+// the first observation: white noise of sigma s gives sqrt(2)·s at every age, drift grows.
+class TrackTruth {
+ public:
+  static constexpr int kMaxAge = 40;
+
+  TrackTruth(const vn::sim::Simulator& sim, double focal_px, double noise_px, uint64_t seed)
+      : sim_(sim), focal_px_(focal_px), noise_px_(noise_px), rng_(seed) {}
+
+  // Measures `tracked` (and replaces it by the truth when `replace`); observations whose
+  // landmark the ray cast misses are dropped from a replaced frame.
+  void process(vn::vio::TrackedFrame& tracked, bool replace) {
+    const Iso3 T_world_cam = sim_.T_world_cam_at(tracked.t_cam_ns);
+    const Iso3 T_cam_world = T_world_cam.inverse();
+    std::unordered_map<uint64_t, Landmark> next;
+    std::vector<vn::vio::FeatureObservation> kept;
+    std::normal_distribution<double> noise(0.0, noise_px_ / focal_px_);
+    for (auto& f : tracked.features) {
+      auto it = landmarks_.find(f.id);
+      Landmark lm;
+      if (it == landmarks_.end()) {
+        const Vec3 dir =
+            T_world_cam.linear() * Vec3(f.xy_norm.x(), f.xy_norm.y(), 1.0).normalized();
+        const auto hit = sim_.scene().intersect(T_world_cam.translation(), dir);
+        if (!hit) continue;
+        lm.p_world = hit->p_world;
+        lm.first_xy = f.xy_norm;
+        lm.first_depth_m = (T_cam_world * hit->p_world).z();
+      } else {
+        lm = it->second;
+      }
+      const Vec3 p_cam = T_cam_world * lm.p_world;
+      if (!(p_cam.z() > 0.05)) continue;
+      const vn::Vec2 ideal(p_cam.x() / p_cam.z(), p_cam.y() / p_cam.z());
+      const int age = f.track_length - 1;
+      if (age >= 1 && age <= kMaxAge) {
+        const vn::Vec2 e_px = (f.xy_norm - ideal) * focal_px_;
+        const vn::Vec2 flow = ideal - lm.first_xy;
+        Bucket& b = by_age_[static_cast<size_t>(age)];
+        b.sq += e_px.squaredNorm();
+        b.mean += e_px;
+        if (flow.norm() * focal_px_ > 1.0) {
+          const vn::Vec2 u = flow.normalized();
+          const double along = e_px.dot(u);
+          const double perp = u.x() * e_px.y() - u.y() * e_px.x();
+          b.along += along;
+          b.sq_along += along * along;
+          b.sq_perp += perp * perp;
+          ++b.n_flow;
+        }
+        ++b.n;
+        const double zoom = std::abs(std::log(lm.first_depth_m / p_cam.z()));
+        size_t zb = 0;
+        while (zb + 1 < kZoomEdges.size() && zoom >= kZoomEdges[zb + 1]) ++zb;
+        by_zoom_[zb].sq += e_px.squaredNorm();
+        ++by_zoom_[zb].n;
+      }
+      next[f.id] = lm;
+      if (replace) {
+        f.xy_norm = ideal + vn::Vec2(noise(rng_), noise(rng_));
+        kept.push_back(f);
+      }
+    }
+    landmarks_ = std::move(next);
+    if (replace) tracked.features = std::move(kept);
+  }
+
+  // "age:rms/along" for a few ages [px]: RMS error and mean error along the track's flow.
+  [[nodiscard]] std::string summary() const {
+    std::string out;
+    for (size_t i = 0; i < kZoomEdges.size(); ++i) {
+      if (by_zoom_[i].n == 0) continue;
+      char buf[96];
+      std::snprintf(buf, sizeof buf, "\n   |ln zoom| >= %.2f: rms %.3f n %d", kZoomEdges[i],
+                    std::sqrt(by_zoom_[i].sq / by_zoom_[i].n), by_zoom_[i].n);
+      out += buf;
+    }
+    for (int age : {1, 2, 4, 8, 12, 16, 20, 30, 40}) {
+      const Bucket& b = by_age_[static_cast<size_t>(age)];
+      if (b.n == 0) continue;
+      char buf[128];
+      const double nf = std::max(1, b.n_flow);
+      std::snprintf(
+          buf, sizeof buf,
+          "\n   age %2d: rms %.3f mean (%+.3f,%+.3f) along %+.3f rms %.3f perp rms %.3f n %d", age,
+          std::sqrt(b.sq / b.n), b.mean.x() / b.n, b.mean.y() / b.n, b.along / nf,
+          std::sqrt(b.sq_along / nf), std::sqrt(b.sq_perp / nf), b.n);
+      out += buf;
+    }
+    return out;
+  }
+
+ private:
+  struct Landmark {
+    Vec3 p_world{Vec3::Zero()};
+    vn::Vec2 first_xy{vn::Vec2::Zero()};
+    double first_depth_m{1.0};
+  };
+  struct Bucket {
+    double sq{0.0};
+    vn::Vec2 mean{vn::Vec2::Zero()};
+    double along{0.0};
+    double sq_along{0.0};
+    double sq_perp{0.0};
+    int n{0};
+    int n_flow{0};
+  };
+  const vn::sim::Simulator& sim_;
+  double focal_px_;
+  double noise_px_;
+  std::mt19937_64 rng_;
+  std::unordered_map<uint64_t, Landmark> landmarks_;
+  std::array<Bucket, kMaxAge + 1> by_age_{};
+  static constexpr std::array<double, 6> kZoomEdges{0.0, 0.02, 0.05, 0.1, 0.2, 0.4};
+  std::array<Bucket, kZoomEdges.size()> by_zoom_{};
+};
 
 double thread_cpu_s() {
   timespec ts{};
@@ -256,6 +384,12 @@ RunResult run_one(const BenchOptions& bo, const Sequence& seq, uint64_t seed) {
   const double sign = seed % 2 == 0 ? -1.0 : 1.0;
   o.imu.gyro_bias_initial = sign * k * Vec3(0.003, -0.002, 0.001);
   o.imu.accel_bias_initial = sign * k * Vec3(0.05, -0.04, 0.03);
+  o.imu.gyro_bias_initial *= bo.imu_bias_scale;
+  o.imu.accel_bias_initial *= bo.imu_bias_scale;
+  o.imu.gyro_noise_density *= bo.imu_noise_scale;
+  o.imu.gyro_random_walk *= bo.imu_noise_scale;
+  o.imu.accel_noise_density *= bo.imu_noise_scale;
+  o.imu.accel_random_walk *= bo.imu_noise_scale;
   o.render.image_noise_std = 2.0;
   o.render.motion_blur_samples = 3;
   o.render.exposure_s = 0.006;
@@ -283,6 +417,7 @@ RunResult run_one(const BenchOptions& bo, const Sequence& seq, uint64_t seed) {
     vio_options.filter.init_still_gyro_bias_sigma_rad_s = bo.still_bg_sigma;
   }
   if (bo.zupt_release >= 0) vio_options.filter.zupt_release_clones = bo.zupt_release != 0;
+  if (bo.clahe >= 0) vio_options.tracker.use_clahe = bo.clahe != 0;
   if (bo.fej >= 0) vio_options.filter.first_estimate_jacobians = bo.fej != 0;
   if (bo.dynamic_init >= 0) vio_options.filter.dynamic_init_solve = bo.dynamic_init != 0;
   auto engine = vn::vio::VioEngine::create(vio_options, calib);
@@ -290,6 +425,10 @@ RunResult run_one(const BenchOptions& bo, const Sequence& seq, uint64_t seed) {
     res.error = engine.error().message;
     return res;
   }
+  const bool replace_tracks = bo.tracks == "truth";
+  std::optional<TrackTruth> truth_tracks;
+  if (replace_tracks || bo.track_stats)
+    truth_tracks.emplace(*sim, o.camera.fx, bo.truth_noise_px, seed);
   const int64_t shift_ns = vn::s_to_ns(o.timeshift_cam_imu_s);
   const int64_t imu_period_ns = vn::s_to_ns(1.0 / o.imu_rate_hz);
   std::ofstream trace;
@@ -334,7 +473,11 @@ RunResult run_one(const BenchOptions& bo, const Sequence& seq, uint64_t seed) {
     const double c0 = thread_cpu_s();
     for (const auto& s : imu) engine->add_imu(s);
     for (const auto& r : range) engine->add_range(r);
-    const auto out = engine->add_frame(sf->frame);
+    const auto out = truth_tracks ? engine->add_frame(sf->frame,
+                                                      [&](vn::vio::TrackedFrame& tf) {
+                                                        truth_tracks->process(tf, replace_tracks);
+                                                      })
+                                  : engine->add_frame(sf->frame);
     cpu_s += thread_cpu_s() - c0;
     for (const auto& s : imu) dr.add(s);
     if (trace.is_open()) {
@@ -382,6 +525,7 @@ RunResult run_one(const BenchOptions& bo, const Sequence& seq, uint64_t seed) {
     imu_only.push_back(b);
     imu_only_gt.push_back({b.t_ns, sim->truth_at(b.t_ns).T_world_body});
   }
+  if (truth_tracks) res.track_stats = truth_tracks->summary();
   res.resets = engine->reset_counter();
   res.duration_s = vn::ns_to_s(last_ns - first_ns);
   res.converged_fraction = res.frames > 0 ? static_cast<double>(converged) / res.frames : 0.0;
@@ -465,6 +609,11 @@ void print_tables(const BenchOptions& bo, const std::vector<Sequence>& suite) {
                 num(r.ate_m / r.imu_only_ate_m, 8, 4).c_str(), r.diverged() ? "YES" : "no",
                 r.error.empty() ? "" : ("  (" + r.error + ")").c_str());
   }
+  for (const auto& r : g_results) {
+    if (r.track_stats.empty()) continue;
+    std::printf("tracks %s/seed%llu age:rms/along-flow [px]:%s\n", r.id.c_str(),
+                static_cast<unsigned long long>(r.seed), r.track_stats.c_str());
+  }
   std::printf(
       "RPE columns: RMS translation error [m] of relative motion over that travelled "
       "distance; '-' = path shorter than the segment (skipped)%s.\n",
@@ -527,6 +676,8 @@ int main(int argc, char** argv) {
   app.add_flag("--quick", bo.quick, "1 seed, 40 s per sequence (smoke test)");
   app.add_option("--zupt-release", bo.zupt_release,
                  "drop the clones from before a still spell when it ends: 1|0 (< 0 = default)");
+  app.add_option("--clahe", bo.clahe,
+                 "front end's contrast equalisation of low-contrast images 1|0 (< 0 = default)");
   app.add_option("--fej", bo.fej, "first-estimate Jacobians 1|0 (default: the engine's)");
   app.add_option("--dynamic-init", bo.dynamic_init,
                  "engine's in-motion solve: 1 on, 0 off (v = 0 guess) (< 0 = default)");
@@ -536,6 +687,22 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(0.0, 1e4));
   app.add_option("--max-duration", bo.max_duration_s,
                  "cut every sequence to this many seconds (0 = full; not the table)");
+  app.add_option("--tracks", bo.tracks,
+                 "what the filter sees: klt (the front end) | truth (true projections of each "
+                 "track's landmark, diagnosis)")
+      ->check(CLI::IsMember({"klt", "truth"}));
+  app.add_option("--truth-noise", bo.truth_noise_px,
+                 "--tracks truth: white pixel noise per observation [px]")
+      ->check(CLI::Range(0.0, 10.0));
+  app.add_option("--imu-noise-scale", bo.imu_noise_scale,
+                 "scale the simulated IMU's noise densities and bias walks (diagnosis; the engine "
+                 "keeps its own noise model)")
+      ->check(CLI::Range(0.0, 10.0));
+  app.add_option("--imu-bias-scale", bo.imu_bias_scale,
+                 "scale the simulated IMU's initial biases (diagnosis)")
+      ->check(CLI::Range(0.0, 10.0));
+  app.add_flag("--track-stats", bo.track_stats,
+               "print the front end's track error against the truth by track age");
   app.add_option("--trajectories", bo.trajectories, "folder of real flight trajectories");
   app.add_option("--max-clones", bo.max_clones, "override the engine's window (0 = default)");
   app.add_option("--pixel-noise", bo.pixel_noise_px,

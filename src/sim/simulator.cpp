@@ -72,6 +72,7 @@ struct Simulator::Impl {
   SimOptions opt;
   CameraModel camera;
   std::shared_ptr<const Trajectory> trajectory;
+  std::shared_ptr<const Scene> scene;
   Renderer renderer;
   ImuModel imu;
   RangeModel range;
@@ -82,11 +83,12 @@ struct Simulator::Impl {
   uint64_t next_range{0};
 
   Impl(const SimOptions& o, std::shared_ptr<const Trajectory> traj,
-       std::shared_ptr<const Scene> scene)
+       std::shared_ptr<const Scene> scene_in)
       : opt(o),
         camera(o.camera),
         trajectory(std::move(traj)),
-        renderer(camera, std::move(scene), o.render.sky_gray),
+        scene(scene_in),
+        renderer(camera, std::move(scene_in), o.render.sky_gray),
         imu(o.imu, o.imu_rate_hz, stream_seed(o.seed, kStreamImu)),
         range(o.range, stream_seed(o.seed, kStreamRange)),
         shift_ns(s_to_ns(o.timeshift_cam_imu_s)) {}
@@ -337,6 +339,10 @@ const SimOptions& Simulator::options() const {
 }
 const Trajectory& Simulator::trajectory() const {
   return *impl_->trajectory;
+}
+
+const Scene& Simulator::scene() const {
+  return *impl_->scene;
 }
 
 }  // namespace vn::sim

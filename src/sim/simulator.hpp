@@ -146,6 +146,8 @@ class Simulator {
   [[nodiscard]] const SimOptions& options() const;
   /// The trajectory (time in seconds since start_ns on the IMU clock).
   [[nodiscard]] const Trajectory& trajectory() const;
+  /// The scene the camera sees (ray casts for ground-truth feature tracks).
+  [[nodiscard]] const Scene& scene() const;
 
  private:
   struct Impl;

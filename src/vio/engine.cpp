@@ -633,11 +633,16 @@ void VioEngine::add_range(const RangeReading& reading) {
 }
 
 std::optional<VioEstimate> VioEngine::add_frame(const Frame& frame) {
+  return add_frame(frame, {});
+}
+
+std::optional<VioEstimate> VioEngine::add_frame(const Frame& frame,
+                                                const std::function<void(TrackedFrame&)>& inspect) {
   const int64_t t_imu = imu_time_ns(frame.t_exposure_ns);
   if (impl_->filter.initialized() && t_imu <= impl_->filter.state().t_ns) return std::nullopt;
   const std::optional<Mat3> R_cur_prev_cam = impl_->prepare(t_imu);
-  const TrackedFrame tracked =
-      impl_->tracker.track(frame.gray, frame.t_exposure_ns, R_cur_prev_cam);
+  TrackedFrame tracked = impl_->tracker.track(frame.gray, frame.t_exposure_ns, R_cur_prev_cam);
+  if (inspect) inspect(tracked);
   return impl_->finish(tracked, t_imu);
 }
 

@@ -2,6 +2,7 @@
 // The built-in VIO engine: KLT front end + MSCKF filter (issue 11). Pure: no I/O, no clocks.
 
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <optional>
 #include <string>
@@ -52,6 +53,10 @@ class VioEngine {
   void add_range(const RangeReading& reading);
   /// Processes a frame (t_exposure_ns on the camera clock); nullopt while there is no estimate.
   std::optional<VioEstimate> add_frame(const Frame& frame);
+  /// Same, with `inspect` called on the front end's tracks before the filter sees them: a bench
+  /// may measure them against the truth or replace them (diagnosis; the tracker keeps its own).
+  std::optional<VioEstimate> add_frame(const Frame& frame,
+                                       const std::function<void(TrackedFrame&)>& inspect);
   /// Feeds an already tracked frame (tests, or a caller with its own front end).
   std::optional<VioEstimate> add_tracked(const TrackedFrame& tracked);
   /// Forgets everything and re-initialises (counts as a reset).

@@ -331,6 +331,13 @@ TEST(SimScene, ForwardCameraInTheRoomSeesTheFrontWallFiveToSevenMetresAway) {
   EXPECT_EQ(hit->face, Face::kMaxX);
   EXPECT_GE(hit->range_m, 5.0);
   EXPECT_LE(hit->range_m, 7.0);
+  // The simulator's own scene (what it renders) is that room: the same ray meets it there.
+  EXPECT_EQ(sim->scene().kind(), SceneKind::kRoom);
+  const auto own_hit =
+      sim->scene().intersect(T_world_cam.translation(), T_world_cam.linear() * Vec3::UnitZ());
+  ASSERT_TRUE(own_hit);
+  EXPECT_EQ(own_hit->face, Face::kMaxX);
+  EXPECT_NEAR(own_hit->range_m, hit->range_m, 1e-12);
   // Every pixel sees a face (closed room, no sky) and the frame is textured.
   const CameraModel cam(sim->camera());
   for (int v = 0; v < 480; v += 12) {

@@ -151,5 +151,41 @@ TEST(VioSim, HoverWithRangefinderStaysPut) {
   EXPECT_LT(r.ate_rmse_m, 0.10);
 }
 
+// The diagnosis seam: the callback sees every frame's tracks before the filter, and what it
+// leaves is what the filter uses (here: nothing, so no feature update ever happens).
+TEST(VioSim, AddFrameShowsTheTracksAndTheFilterUsesWhatTheCallbackLeaves) {
+  sim::SimOptions o = base_options();
+  o.trajectory = "figure8";
+  o.duration_s = 5.0;
+  o.speed_m_s = 1.0;
+  for (const bool drop : {false, true}) {
+    auto simulator = sim::Simulator::create(o);
+    ASSERT_TRUE(simulator.has_value()) << simulator.error().describe();
+    auto engine = VioEngine::create(VioOptions{}, sim::calibration_of(o));
+    ASSERT_TRUE(engine.has_value());
+    int calls = 0;
+    int features_seen = 0;
+    int frames = 0;
+    while (auto frame = simulator->next_frame()) {
+      ++frames;
+      for (const ImuSample& s : simulator->imu_until(frame->truth.t_ns)) engine->add_imu(s);
+      for (const RangeReading& r : simulator->range_until(frame->truth.t_ns)) engine->add_range(r);
+      (void)engine->add_frame(frame->frame, [&](TrackedFrame& tracked) {
+        ++calls;
+        EXPECT_EQ(tracked.t_cam_ns, frame->frame.t_exposure_ns);
+        features_seen += static_cast<int>(tracked.features.size());
+        if (drop) tracked.features.clear();
+      });
+    }
+    EXPECT_EQ(calls, frames);
+    EXPECT_GT(features_seen, 50 * frames);  // the front end tracks the floor either way
+    if (drop) {
+      EXPECT_EQ(engine->filter().stats().feature_updates, 0);
+    } else {
+      EXPECT_GT(engine->filter().stats().feature_updates, 20);
+    }
+  }
+}
+
 }  // namespace
 }  // namespace vn::vio
