@@ -92,8 +92,9 @@ struct BenchOptions {
   int fej{-1};                // first-estimate Jacobians on (1) / off (0), < 0 = default
   int dynamic_init{-1};       // engine in-motion solve on (1) / off (0: v = 0 guess), < 0 = default
   std::string tracks{"klt"};  // what the filter sees: klt (the front end) | truth (diagnosis)
-  double truth_noise_px{0.0};   // truth tracks: white pixel noise added per observation [px]
-  bool track_stats{false};      // measure the front end's tracks against the truth, by age
+  double truth_noise_px{0.0};      // truth tracks: white pixel noise added per observation [px]
+  bool track_stats{false};         // measure the front end's tracks against the truth, by age
+  double track_stats_from_s{0.0};  // those statistics skip the first seconds (e.g. a climb)
   double imu_noise_scale{1.0};  // simulated IMU noise densities and bias walks × this (diagnosis)
   double imu_bias_scale{1.0};   // simulated IMU initial biases × this (diagnosis)
 };
@@ -139,10 +140,15 @@ std::vector<std::string> g_notes;
 // the first observation: white noise of sigma s gives sqrt(2)·s at every age, drift grows.
 class TrackTruth {
  public:
-  static constexpr int kMaxAge = 40;
+  static constexpr int kMaxAge = 1200;
 
-  TrackTruth(const vn::sim::Simulator& sim, double focal_px, double noise_px, uint64_t seed)
-      : sim_(sim), focal_px_(focal_px), noise_px_(noise_px), rng_(seed) {}
+  TrackTruth(const vn::sim::Simulator& sim, double focal_px, double noise_px, double from_s,
+             uint64_t seed)
+      : sim_(sim),
+        focal_px_(focal_px),
+        noise_px_(noise_px),
+        from_ns_(vn::s_to_ns(from_s)),
+        rng_(seed) {}
 
   // Measures `tracked` (and replaces it by the truth when `replace`); observations whose
   // landmark the ray cast misses are dropped from a replaced frame.
@@ -152,7 +158,12 @@ class TrackTruth {
     std::unordered_map<uint64_t, Landmark> next;
     std::vector<vn::vio::FeatureObservation> kept;
     std::normal_distribution<double> noise(0.0, noise_px_ / focal_px_);
+    const vn::sim::CameraModel sim_camera(sim_.camera());
     for (auto& f : tracked.features) {
+      if (const auto ray = sim_camera.unproject(f.px)) {
+        model_sq_ += ((ray->head<2>() - f.xy_norm) * focal_px_).squaredNorm();
+        ++model_n_;
+      }
       auto it = landmarks_.find(f.id);
       Landmark lm;
       if (it == landmarks_.end()) {
@@ -170,7 +181,8 @@ class TrackTruth {
       if (!(p_cam.z() > 0.05)) continue;
       const vn::Vec2 ideal(p_cam.x() / p_cam.z(), p_cam.y() / p_cam.z());
       const int age = f.track_length - 1;
-      if (age >= 1 && age <= kMaxAge) {
+      const bool counted = tracked.t_cam_ns - sim_.start_ns() >= from_ns_;
+      if (counted && age >= 1 && age <= kMaxAge) {
         const vn::Vec2 e_px = (f.xy_norm - ideal) * focal_px_;
         const vn::Vec2 flow = ideal - lm.first_xy;
         Bucket& b = by_age_[static_cast<size_t>(age)];
@@ -205,6 +217,12 @@ class TrackTruth {
   // "age:rms/along" for a few ages [px]: RMS error and mean error along the track's flow.
   [[nodiscard]] std::string summary() const {
     std::string out;
+    if (model_n_ > 0) {
+      char buf[96];
+      std::snprintf(buf, sizeof buf, "\n   engine vs simulator undistortion: rms %.4f px (n %d)",
+                    std::sqrt(model_sq_ / model_n_), model_n_);
+      out += buf;
+    }
     for (size_t i = 0; i < kZoomEdges.size(); ++i) {
       if (by_zoom_[i].n == 0) continue;
       char buf[96];
@@ -212,7 +230,7 @@ class TrackTruth {
                     std::sqrt(by_zoom_[i].sq / by_zoom_[i].n), by_zoom_[i].n);
       out += buf;
     }
-    for (int age : {1, 2, 4, 8, 12, 16, 20, 30, 40}) {
+    for (int age : {1, 2, 4, 8, 12, 16, 20, 30, 40, 80, 160, 320, 640, 1000}) {
       const Bucket& b = by_age_[static_cast<size_t>(age)];
       if (b.n == 0) continue;
       char buf[128];
@@ -245,9 +263,12 @@ class TrackTruth {
   const vn::sim::Simulator& sim_;
   double focal_px_;
   double noise_px_;
+  int64_t from_ns_;  // statistics count observations from this far into the sequence on
   std::mt19937_64 rng_;
   std::unordered_map<uint64_t, Landmark> landmarks_;
   std::array<Bucket, kMaxAge + 1> by_age_{};
+  double model_sq_{0.0};
+  int model_n_{0};
   static constexpr std::array<double, 6> kZoomEdges{0.0, 0.02, 0.05, 0.1, 0.2, 0.4};
   std::array<Bucket, kZoomEdges.size()> by_zoom_{};
 };
@@ -428,7 +449,7 @@ RunResult run_one(const BenchOptions& bo, const Sequence& seq, uint64_t seed) {
   const bool replace_tracks = bo.tracks == "truth";
   std::optional<TrackTruth> truth_tracks;
   if (replace_tracks || bo.track_stats)
-    truth_tracks.emplace(*sim, o.camera.fx, bo.truth_noise_px, seed);
+    truth_tracks.emplace(*sim, o.camera.fx, bo.truth_noise_px, bo.track_stats_from_s, seed);
   const int64_t shift_ns = vn::s_to_ns(o.timeshift_cam_imu_s);
   const int64_t imu_period_ns = vn::s_to_ns(1.0 / o.imu_rate_hz);
   std::ofstream trace;
@@ -701,6 +722,9 @@ int main(int argc, char** argv) {
   app.add_option("--imu-bias-scale", bo.imu_bias_scale,
                  "scale the simulated IMU's initial biases (diagnosis)")
       ->check(CLI::Range(0.0, 10.0));
+  app.add_option("--track-stats-from", bo.track_stats_from_s,
+                 "--track-stats counts observations from this many seconds in")
+      ->check(CLI::Range(0.0, 1e4));
   app.add_flag("--track-stats", bo.track_stats,
                "print the front end's track error against the truth by track age");
   app.add_option("--trajectories", bo.trajectories, "folder of real flight trajectories");
