@@ -8,6 +8,7 @@
 #include <map>
 #include <optional>
 
+#include "core/time.hpp"
 #include "vio/msckf.hpp"
 
 namespace vn::vio {
@@ -159,8 +160,11 @@ Result<DynamicInitResult> solve_dynamic_init(const std::vector<InitFrame>& frame
   if (frames.size() < 3) {
     return fail(ErrorCode::kInvalidArgument, "dynamic init: {} frames, needs >= 3", frames.size());
   }
+  // A driver may deliver a frame a sample or two before the IMU reaching its time: the last
+  // sample is held over that gap, as the filter's propagation holds it.
+  const int64_t hold_ns = s_to_ns(std::max(0.0, options.max_imu_hold_s));
   if (imu.size() < 2 || imu.front().t_sample_ns > frames.front().t_ns ||
-      imu.back().t_sample_ns < frames.back().t_ns) {
+      imu.back().t_sample_ns + hold_ns < frames.back().t_ns) {
     return fail(ErrorCode::kInvalidArgument, "dynamic init: the IMU does not cover the frames");
   }
   std::vector<int64_t> t_frames;

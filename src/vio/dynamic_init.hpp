@@ -31,6 +31,8 @@ struct DynamicInitOptions {
   double pixel_sigma_norm{0.0025};     ///< image noise, normalized (px / focal): the sigma floor
   double max_rms_norm{0.02};           ///< worse mean fit (normalized) = a wrong model: refused
   double max_velocity_sigma_m_s{0.3};  ///< less certain = not observable (a constant velocity)
+  double max_imu_hold_s{0.02};  ///< the IMU may end this long before the last frame (last sample
+                                ///< held, as the filter's propagation does); longer = refused
 };
 
 /// The state the solve found, at the window's last frame.

@@ -173,6 +173,30 @@ TEST(DynamicInit, RefusesAnAccelerometerWhoseGravityDoesNotFit) {
   EXPECT_NE(solved.error().message.find("gravity"), std::string::npos) << solved.error().message;
 }
 
+// A frame delivered a few ms before the IMU sample past it (the last sample is held, as the
+// filter does): solved as with the IMU past the frame; a gap beyond max_imu_hold_s is refused.
+TEST(DynamicInit, AnImuEndingJustBeforeTheLastFrameIsHeldOverTheGap) {
+  MotionRig rig;
+  const auto frames = rig.frames(1.0);
+  std::vector<ImuSample> imu = rig.imu(1.1);
+  const auto full = solve_dynamic_init(frames, imu, rig.T_body_cam, DynamicInitOptions{});
+  ASSERT_TRUE(full.has_value()) << full.error().message;
+  const int64_t t_last = frames.back().t_ns;
+  std::vector<ImuSample> early;
+  for (const ImuSample& s : imu) {
+    if (s.t_sample_ns < t_last - 3'000'000) early.push_back(s);  // ends 5 ms before it
+  }
+  const auto held = solve_dynamic_init(frames, early, rig.T_body_cam, DynamicInitOptions{});
+  ASSERT_TRUE(held.has_value()) << held.error().message;
+  EXPECT_LT((held->v_world_m_s - rig.v(1.0)).norm(), 0.02);
+  EXPECT_LT((held->v_world_m_s - full->v_world_m_s).norm(), 0.02);
+  DynamicInitOptions strict;
+  strict.max_imu_hold_s = 0.002;
+  const auto refused = solve_dynamic_init(frames, early, rig.T_body_cam, strict);
+  ASSERT_FALSE(refused.has_value());
+  EXPECT_NE(refused.error().message.find("IMU"), std::string::npos) << refused.error().message;
+}
+
 TEST(DynamicInit, RefusesFramesTheImuDoesNotCover) {
   MotionRig rig;
   const auto solved =

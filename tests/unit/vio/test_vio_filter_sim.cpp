@@ -187,5 +187,34 @@ TEST(VioSim, AddFrameShowsTheTracksAndTheFilterUsesWhatTheCallbackLeaves) {
   }
 }
 
+// A driver that hands over each frame with the IMU only up to the frame's time (no sample past
+// it): the in-motion solve holds the last sample over the gap instead of refusing every window
+// (it did, and the v = 0 fallback then saw every track of a downward figure-8 fail for 6 s).
+TEST(VioSim, InMotionStartWithTheImuEndingAtEachFrameIsSolved) {
+  sim::SimOptions o = base_options();
+  o.trajectory = "figure8";
+  o.duration_s = 4.0;
+  o.speed_m_s = 1.0;
+  auto simulator = sim::Simulator::create(o);
+  ASSERT_TRUE(simulator.has_value()) << simulator.error().describe();
+  auto engine = VioEngine::create(VioOptions{}, sim::calibration_of(o));
+  ASSERT_TRUE(engine.has_value());
+  std::optional<VioEstimate> last;
+  Vec3 v_true = Vec3::Zero();
+  while (auto frame = simulator->next_frame()) {
+    for (const ImuSample& s : simulator->imu_until(frame->truth.t_ns)) engine->add_imu(s);
+    if (auto e = engine->add_frame(frame->frame)) {
+      last = e;
+      v_true = frame->truth.v_world_m_s;
+    }
+  }
+  EXPECT_EQ(engine->solved_inits(), 1) << engine->last_init_error();
+  EXPECT_EQ(engine->reset_counter(), 0);
+  EXPECT_GT(engine->filter().stats().feature_updates, 30);
+  ASSERT_TRUE(last.has_value());
+  // World yaw is the solve's (0 at its first frame); the speed does not depend on it.
+  EXPECT_NEAR(last->v_world_m_s.norm(), v_true.norm(), 0.1);
+}
+
 }  // namespace
 }  // namespace vn::vio
