@@ -88,6 +88,7 @@ struct BenchOptions {
   int rate_update{-1};        // engine still-image gyro-bias update on (1) / off (0), < 0 = default
   double rate_trans_px{0.0};  // engine rate-update translation allowance override [px], 0 = default
   int zupt_release{-1};       // drop pre-still clones when a still spell ends: 1 / 0, < 0 = default
+  int zupt{-1};               // engine's zero-velocity updates 1 / 0, < 0 = default
   int clahe{-1};              // front end's CLAHE on low-contrast images 1 / 0, < 0 = default
   int fej{-1};                // first-estimate Jacobians on (1) / off (0), < 0 = default
   int dynamic_init{-1};       // engine in-motion solve on (1) / off (0: v = 0 guess), < 0 = default
@@ -438,6 +439,7 @@ RunResult run_one(const BenchOptions& bo, const Sequence& seq, uint64_t seed) {
     vio_options.filter.init_still_gyro_bias_sigma_rad_s = bo.still_bg_sigma;
   }
   if (bo.zupt_release >= 0) vio_options.filter.zupt_release_clones = bo.zupt_release != 0;
+  if (bo.zupt >= 0) vio_options.filter.zupt = bo.zupt != 0;
   if (bo.clahe >= 0) vio_options.tracker.use_clahe = bo.clahe != 0;
   if (bo.fej >= 0) vio_options.filter.first_estimate_jacobians = bo.fej != 0;
   if (bo.dynamic_init >= 0) vio_options.filter.dynamic_init_solve = bo.dynamic_init != 0;
@@ -697,6 +699,7 @@ int main(int argc, char** argv) {
   app.add_flag("--quick", bo.quick, "1 seed, 40 s per sequence (smoke test)");
   app.add_option("--zupt-release", bo.zupt_release,
                  "drop the clones from before a still spell when it ends: 1|0 (< 0 = default)");
+  app.add_option("--zupt", bo.zupt, "engine's zero-velocity updates 1|0 (< 0 = default)");
   app.add_option("--clahe", bo.clahe,
                  "front end's contrast equalisation of low-contrast images 1|0 (< 0 = default)");
   app.add_option("--fej", bo.fej, "first-estimate Jacobians 1|0 (default: the engine's)");
