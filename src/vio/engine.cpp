@@ -42,20 +42,22 @@ struct VioEngine::Impl {
     Vec3 gyro_rad_s{Vec3::Zero()};
   };
   std::deque<RawAttitude> raw_gyro;
-  int frames_since_rate{0};  // frames since the last rate-update attempt (one per span)
   std::optional<RangeReading> last_range;
   uint64_t frame_id{0};
-  int frames_since_clone{0};            // frames since the last clone (clone_every_frames)
-  double parallax_since_clone_px{0.0};  // summed mean feature motion since the last clone
+  double parallax_since_clone_px{0.0};   // summed mean feature motion since the last clone
+  std::optional<SeenFrame> spell_start;  // the frame of the still spell's first ZUPT
+  // Frames seen before initialisation (in-motion solve), oldest first; IMU clock.
+  std::deque<InitFrame> init_frames;
+  std::string last_init_error;  // why the last refused in-motion solve was refused (diagnosis)
+
+  // Counters last: grouped, they leave the struct no padding between wider members.
+  int frames_since_rate{0};   // frames since the last rate-update attempt (one per span)
+  int frames_since_clone{0};  // frames since the last clone (clone_every_frames)
   int zupt_gate_refusals{0};  // frames in a row whose ZUPT only its chi-square gate refused
   int released_spells{0};     // still spells whose pre-spell clones were let go (diagnosis)
   int zupt_run{0};            // frames in a row with a zero-velocity update
-  std::optional<SeenFrame> spell_start;  // the frame of the still spell's first ZUPT
   int reset_counter{0};
-  // Frames seen before initialisation (in-motion solve), oldest first; IMU clock.
-  std::deque<InitFrame> init_frames;
   int dynamic_init_failures{0};  // in-motion solves refused since the filter lost its state
-  std::string last_init_error;   // why the last of them was refused (diagnosis)
   int solved_inits{0};           // in-motion inits from the solve
 
   Impl(const VioOptions& o, const CameraCalibration& c)
