@@ -494,14 +494,17 @@ RunResult run_one(const BenchOptions& bo, const Sequence& seq, uint64_t seed) {
     }
     const auto range = seq.range ? sim->range_until(t_imu) : std::vector<vn::RangeReading>{};
     const double c0 = thread_cpu_s();
+    double truth_cpu_s = 0.0;  // the truth tracks' ray casts are not the engine's time
     for (const auto& s : imu) engine->add_imu(s);
     for (const auto& r : range) engine->add_range(r);
     const auto out = truth_tracks ? engine->add_frame(sf->frame,
                                                       [&](vn::vio::TrackedFrame& tf) {
+                                                        const double t0 = thread_cpu_s();
                                                         truth_tracks->process(tf, replace_tracks);
+                                                        truth_cpu_s += thread_cpu_s() - t0;
                                                       })
                                   : engine->add_frame(sf->frame);
-    cpu_s += thread_cpu_s() - c0;
+    cpu_s += thread_cpu_s() - c0 - truth_cpu_s;
     for (const auto& s : imu) dr.add(s);
     if (trace.is_open()) {
       const auto tr = sim->truth_at(t_imu);
