@@ -149,6 +149,7 @@ class TrackTruth {
         focal_px_(focal_px),
         noise_px_(noise_px),
         from_ns_(vn::s_to_ns(from_s)),
+        sim_camera_(sim.camera()),
         rng_(seed) {}
 
   // Measures `tracked` (and replaces it by the truth when `replace`); observations whose
@@ -159,9 +160,9 @@ class TrackTruth {
     std::unordered_map<uint64_t, Landmark> next;
     std::vector<vn::vio::FeatureObservation> kept;
     std::normal_distribution<double> noise(0.0, noise_px_ / focal_px_);
-    const vn::sim::CameraModel sim_camera(sim_.camera());
+    const bool counted = tracked.t_cam_ns - sim_.start_ns() >= from_ns_;
     for (auto& f : tracked.features) {
-      if (const auto ray = sim_camera.unproject(f.px)) {
+      if (const auto ray = sim_camera_.unproject(f.px)) {
         model_sq_ += ((ray->head<2>() - f.xy_norm) * focal_px_).squaredNorm();
         ++model_n_;
       }
@@ -182,7 +183,6 @@ class TrackTruth {
       if (!(p_cam.z() > 0.05)) continue;
       const vn::Vec2 ideal(p_cam.x() / p_cam.z(), p_cam.y() / p_cam.z());
       const int age = f.track_length - 1;
-      const bool counted = tracked.t_cam_ns - sim_.start_ns() >= from_ns_;
       if (counted && age >= 1 && age <= kMaxAge) {
         const vn::Vec2 e_px = (f.xy_norm - ideal) * focal_px_;
         const vn::Vec2 flow = ideal - lm.first_xy;
@@ -215,7 +215,8 @@ class TrackTruth {
     if (replace) tracked.features = std::move(kept);
   }
 
-  // "age:rms/along" for a few ages [px]: RMS error and mean error along the track's flow.
+  // The report [px]: undistortion check, RMS by depth change, and for a few ages the RMS, mean,
+  // and the parts along / across the track's flow since its first observation.
   [[nodiscard]] std::string summary() const {
     std::string out;
     if (model_n_ > 0) {
@@ -265,6 +266,7 @@ class TrackTruth {
   double focal_px_;
   double noise_px_;
   int64_t from_ns_;  // statistics count observations from this far into the sequence on
+  vn::sim::CameraModel sim_camera_;  // the simulator's lens, to check the engine's undistortion
   std::mt19937_64 rng_;
   std::unordered_map<uint64_t, Landmark> landmarks_;
   std::array<Bucket, kMaxAge + 1> by_age_{};
@@ -637,7 +639,7 @@ void print_tables(const BenchOptions& bo, const std::vector<Sequence>& suite) {
   }
   for (const auto& r : g_results) {
     if (r.track_stats.empty()) continue;
-    std::printf("tracks %s/seed%llu age:rms/along-flow [px]:%s\n", r.id.c_str(),
+    std::printf("tracks %s/seed%llu against the truth [px]:%s\n", r.id.c_str(),
                 static_cast<unsigned long long>(r.seed), r.track_stats.c_str());
   }
   std::printf(
