@@ -1079,8 +1079,13 @@ nlohmann::json Service::Impl::health_json() const {
     j["vio"] = v;
   }
   if (running == Mode::kHybridOfPlusVio) {
-    const bool vio_down = !last_vio_output || last_vio_output->state == EstimatorState::kFailed ||
-                          last_vio_output->state == EstimatorState::kOff;
+    // The hybrid marks every record (either half) with whether VIO is down, restarts included.
+    bool vio_down = !last_vio_output || last_vio_output->state == EstimatorState::kFailed ||
+                    last_vio_output->state == EstimatorState::kOff;
+    if (last_output) {
+      if (auto it = last_output->extras.find("hybrid_vio_failed"); it != last_output->extras.end())
+        vio_down = vio_down || it->second > 0.0;
+    }
     j["hybrid"] = {
         {"vioState", last_vio_output ? std::string(to_string(last_vio_output->state)) : "off"},
         {"flowState", last_flow_output ? std::string(to_string(last_flow_output->state)) : "off"},

@@ -21,8 +21,8 @@ int badness(EstimatorState s) {
   return 5;
 }
 
-bool is_down(EstimatorState s) {
-  return s == EstimatorState::kFailed || s == EstimatorState::kOff;
+bool is_up(EstimatorState s) {
+  return s == EstimatorState::kConverged || s == EstimatorState::kConverging;
 }
 
 }  // namespace
@@ -64,7 +64,14 @@ std::optional<EstimatorOutput> HybridEstimator::add_frame(const Frame& frame) {
   } else {
     return std::nullopt;  // a camera this mode does not use
   }
-  const bool down = is_down(vio_->state());
+  // Down until it delivers again: a supervisor that respawns a crashed engine at once goes
+  // straight from running to handshaking (init) and never shows "failed" to a frame, and an
+  // engine that reset itself re-initialises; either way only flow reaches the autopilot.
+  const EstimatorState vio = vio_->state();
+  const bool lost = vio == EstimatorState::kFailed || vio == EstimatorState::kOff ||
+                    (vio == EstimatorState::kInit && vio_was_up_);
+  const bool down = lost || (vio_was_down_ && !is_up(vio));
+  vio_was_up_ = vio_was_up_ || is_up(vio);
   if (down != vio_was_down_) {
     events_.push_back(down ? EstimatorEvent{"error",
                                             "hybrid: VIO is down; the optical-flow half keeps "

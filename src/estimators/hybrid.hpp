@@ -29,7 +29,8 @@ class HybridEstimator final : public Estimator {
   void add_range(const RangeReading& reading) override;
   void add_scale(const ScalePick& pick, int64_t t_ns) override;
   /// Routes the frame to its half; the output carries extras hybrid_half (0 VIO, 1 flow) and
-  /// hybrid_vio_failed (1 while VIO is failed/off and flow carries on).
+  /// hybrid_vio_failed (1 from VIO failing, going off or re-initialising after it was up, until
+  /// it is converging or converged again: flow alone reaches the autopilot meanwhile).
   std::optional<EstimatorOutput> add_frame(const Frame& frame) override;
   [[nodiscard]] EstimatorState state() const override;
   void reset() override;
@@ -50,7 +51,8 @@ class HybridEstimator final : public Estimator {
   std::unique_ptr<Estimator> flow_;
   int vio_camera_id_;
   int flow_camera_id_;
-  bool vio_was_down_{false};
+  bool vio_was_down_{false};  ///< VIO lost after it was up (or failed), not yet back
+  bool vio_was_up_{false};    ///< VIO has been converging or converged at least once
   std::vector<EstimatorEvent> events_;
 };
 

@@ -56,6 +56,7 @@ struct Rig {
     bool camchain{true};
     bool hybrid{false};
     Mode mode{Mode::kVio};
+    int64_t min_restart_interval_ns{5 * kNsPerSec};  // the supervisor's, 0 = respawn at once
   };
 
   explicit Rig(const Options& o) {
@@ -136,6 +137,7 @@ struct Rig {
     sopt.vio.engine.runtime_dir = root / "run";
     sopt.vio.engine.slot_count = 4;
     sopt.vio.engine.slot_size = 160 * 120;
+    sopt.vio.engine.min_restart_interval_ns = o.min_restart_interval_ns;
     sopt.vio.imu_rate_hz = 200.0;
     sopt.vio.camera_rate_hz = 20.0;
     service = std::make_unique<Service>(sopt);
@@ -497,7 +499,14 @@ TEST(ServiceVio, PlaceholderCalibrationOrMissingEngineKeepVioOutOfTheListAndBloc
 }
 
 TEST(ServiceVio, HybridVioOnForwardFlowOnDownwardAndFlowSurvivesVioCrash) {
-  Rig r({.engine_mode = "crash", .engine_n = 40, .hybrid = true, .mode = Mode::kHybridOfPlusVio});
+  // Respawned at once, as when the crash comes more than the restart interval after the spawn (a
+  // slow first handshake): the supervisor goes from running to handshaking in one tick and the
+  // VIO half never reports "failed", yet the banner must show through the gap.
+  Rig r({.engine_mode = "crash",
+         .engine_n = 40,
+         .hybrid = true,
+         .mode = Mode::kHybridOfPlusVio,
+         .min_restart_interval_ns = 0});
   auto started = r.service->start();
   ASSERT_TRUE(started) << started.error().message;
   ASSERT_TRUE(wait_for([&] { return r.odometry().size() >= 10; }, 20s));
@@ -539,7 +548,11 @@ TEST(ServiceVio, HybridVioOnForwardFlowOnDownwardAndFlowSurvivesVioCrash) {
   }
   std::printf("  [figure] hybrid: VIO gap %.2f s, %d OPTICAL_FLOW in it (%d with quality > 0)\n",
               static_cast<double>(first_after - last_before) / 1e9, flow_in_gap, good_quality);
-  EXPECT_GE(flow_in_gap, 10);
+  // The gap is the respawned engine's handshake (0.6 s here, seconds under a sanitizer): flow at
+  // the downward camera's 20 Hz must fill at least half of it after the first 300 ms.
+  const double window_s = static_cast<double>(first_after - last_before) / 1e9 - 0.3;
+  ASSERT_GT(window_s, 0.15) << "the VIO gap is too short to judge the flow in it";
+  EXPECT_GE(flow_in_gap, std::max(3, static_cast<int>(0.5 * 20.0 * window_s)));
   EXPECT_GE(good_quality, flow_in_gap / 2);
   // No ODOMETRY ever came from the flow component, nor flow from the VIO one.
   for (const auto& rec : r.rig->fc().received()) {

@@ -115,6 +115,49 @@ TEST(HybridEstimator, EachHalfGetsOnlyItsCameraAndVioFailureLeavesFlowFlowing) {
   EXPECT_EQ(f->resets, 1);
 }
 
+// A supervisor that respawns a crashed engine at once goes from running straight to handshaking
+// (init): no frame ever sees "failed", yet only flow reaches the autopilot until VIO is back.
+TEST(HybridEstimator, VioReinitialisingAfterItWasUpIsDownUntilItConvergesAgain) {
+  auto vio = std::make_unique<Half>(OutputMode::kVio);
+  auto flow = std::make_unique<Half>(OutputMode::kOpticalFlow);
+  Half* v = vio.get();
+  HybridEstimator h(std::move(vio), 1, std::move(flow), 0);
+  v->st = EstimatorState::kInit;  // first start: initialising is not "down"
+  auto a = h.add_frame(frame(1, 10));
+  auto b = h.add_frame(frame(0, 11));
+  ASSERT_TRUE(a && b);
+  EXPECT_EQ(b->extras.at("hybrid_vio_failed"), 0.0);
+  EXPECT_TRUE(h.drain_events().empty());
+
+  v->st = EstimatorState::kConverged;
+  (void)h.add_frame(frame(1, 20));
+  EXPECT_TRUE(h.drain_events().empty());
+
+  v->st = EstimatorState::kInit;  // respawned engine handshaking, or the engine reset itself
+  (void)h.add_frame(frame(1, 30));
+  auto f = h.add_frame(frame(0, 31));
+  ASSERT_TRUE(f);
+  EXPECT_EQ(f->output_mode, OutputMode::kOpticalFlow);
+  EXPECT_EQ(f->extras.at("hybrid_vio_failed"), 1.0);
+  auto ev = h.drain_events();
+  ASSERT_EQ(ev.size(), 1u);
+  EXPECT_EQ(ev[0].level, "error");
+
+  v->st = EstimatorState::kDegraded;  // a stale pose is not "back"
+  f = h.add_frame(frame(0, 41));
+  ASSERT_TRUE(f);
+  EXPECT_EQ(f->extras.at("hybrid_vio_failed"), 1.0);
+  EXPECT_TRUE(h.drain_events().empty());
+
+  v->st = EstimatorState::kConverging;
+  f = h.add_frame(frame(0, 51));
+  ASSERT_TRUE(f);
+  EXPECT_EQ(f->extras.at("hybrid_vio_failed"), 0.0);
+  ev = h.drain_events();
+  ASSERT_EQ(ev.size(), 1u);
+  EXPECT_EQ(ev[0].text, "hybrid: VIO is back");
+}
+
 TEST(EstimatorRegistry, ReplaceMakesAnUnavailableEntryBuildable) {
   EstimatorRegistry r = builtin_registry();
   EXPECT_FALSE(r.available("vio"));
