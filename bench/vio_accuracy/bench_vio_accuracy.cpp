@@ -90,6 +90,10 @@ struct BenchOptions {
   int zupt_release{-1};       // drop pre-still clones when a still spell ends: 1 / 0, < 0 = default
   int zupt{-1};               // engine's zero-velocity updates 1 / 0, < 0 = default
   int clahe{-1};              // front end's CLAHE on low-contrast images 1 / 0, < 0 = default
+  int affine{-1};             // front end's affine alignment to each track's first look 1 / 0
+  int affine_half{-1};        // its template half-side [px], < 0 = default
+  int affine_iterations{-1};  // its Gauss-Newton step cap, < 0 = default
+  double affine_eps{-1.0};    // its convergence step [px], < 0 = default
   int fej{-1};                // first-estimate Jacobians on (1) / off (0), < 0 = default
   int dynamic_init{-1};       // engine in-motion solve on (1) / off (0: v = 0 guess), < 0 = default
   std::string tracks{"klt"};  // what the filter sees: klt (the front end) | truth (diagnosis)
@@ -161,6 +165,10 @@ class TrackTruth {
     std::vector<vn::vio::FeatureObservation> kept;
     std::normal_distribution<double> noise(0.0, noise_px_ / focal_px_);
     const bool counted = tracked.t_cam_ns - sim_.start_ns() >= from_ns_;
+    if (counted) {
+      affine_refined_ += tracked.affine_refined;
+      affine_reanchored_ += tracked.affine_reanchored;
+    }
     for (auto& f : tracked.features) {
       if (const auto ray = sim_camera_.unproject(f.px)) {
         model_sq_ += ((ray->head<2>() - f.xy_norm) * focal_px_).squaredNorm();
@@ -225,6 +233,12 @@ class TrackTruth {
                     std::sqrt(model_sq_ / model_n_), model_n_);
       out += buf;
     }
+    {
+      char buf[96];
+      std::snprintf(buf, sizeof buf, "\n   affine alignment: %ld refined, %ld re-anchored",
+                    affine_refined_, affine_reanchored_);
+      out += buf;
+    }
     for (size_t i = 0; i < kZoomEdges.size(); ++i) {
       if (by_zoom_[i].n == 0) continue;
       char buf[96];
@@ -248,6 +262,8 @@ class TrackTruth {
   }
 
  private:
+  long affine_refined_{0};     // tracks the front end moved onto their first look
+  long affine_reanchored_{0};  // tracks whose look it re-took
   struct Landmark {
     Vec3 p_world{Vec3::Zero()};
     vn::Vec2 first_xy{vn::Vec2::Zero()};
@@ -443,6 +459,10 @@ RunResult run_one(const BenchOptions& bo, const Sequence& seq, uint64_t seed) {
   if (bo.zupt_release >= 0) vio_options.filter.zupt_release_clones = bo.zupt_release != 0;
   if (bo.zupt >= 0) vio_options.filter.zupt = bo.zupt != 0;
   if (bo.clahe >= 0) vio_options.tracker.use_clahe = bo.clahe != 0;
+  if (bo.affine >= 0) vio_options.tracker.affine_refine = bo.affine != 0;
+  if (bo.affine_half > 0) vio_options.tracker.affine_half_px = bo.affine_half;
+  if (bo.affine_iterations > 0) vio_options.tracker.affine_max_iterations = bo.affine_iterations;
+  if (bo.affine_eps > 0.0) vio_options.tracker.affine_epsilon_px = bo.affine_eps;
   if (bo.fej >= 0) vio_options.filter.first_estimate_jacobians = bo.fej != 0;
   if (bo.dynamic_init >= 0) vio_options.filter.dynamic_init_solve = bo.dynamic_init != 0;
   auto engine = vn::vio::VioEngine::create(vio_options, calib);
@@ -707,6 +727,13 @@ int main(int argc, char** argv) {
   app.add_option("--zupt", bo.zupt, "engine's zero-velocity updates 1|0 (< 0 = default)");
   app.add_option("--clahe", bo.clahe,
                  "front end's contrast equalisation of low-contrast images 1|0 (< 0 = default)");
+  app.add_option("--affine", bo.affine,
+                 "front end's affine alignment of each track to its first look 1|0 (< 0 = "
+                 "default)");
+  app.add_option("--affine-half", bo.affine_half, "its template half-side [px] (< 0 = default)");
+  app.add_option("--affine-iterations", bo.affine_iterations,
+                 "its Gauss-Newton step cap (< 0 = default)");
+  app.add_option("--affine-eps", bo.affine_eps, "its convergence step [px] (< 0 = default)");
   app.add_option("--fej", bo.fej, "first-estimate Jacobians 1|0 (default: the engine's)");
   app.add_option("--dynamic-init", bo.dynamic_init,
                  "engine's in-motion solve: 1 on, 0 off (v = 0 guess) (< 0 = default)");

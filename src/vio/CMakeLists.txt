@@ -1,7 +1,7 @@
 # Built-in VIO engine (pure: no I/O). frontend.* belongs to the front-end helper.
 set(vn_vio_sources dynamic_init.cpp engine.cpp msckf.cpp)
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/frontend.cpp)
-  list(APPEND vn_vio_sources frontend.cpp)
+  list(APPEND vn_vio_sources frontend.cpp affine_patch.cpp)
 endif()
 vn_module(vio
   SOURCES ${vn_vio_sources}

@@ -187,6 +187,7 @@ TrackedFrame FeatureTracker::track(const cv::Mat& gray, int64_t t_cam_ns,
     b.reserve(kept.size());
     xa.reserve(kept.size());
     for (const std::size_t i : kept) {
+      if (options_.affine_refine) refine(image, tracks_[i], cur_px[i], out);
       a.push_back(prev_px[i]);
       b.push_back(cur_px[i]);
       xa.push_back(tracks_[i].xy_norm);
@@ -203,7 +204,8 @@ TrackedFrame FeatureTracker::track(const cv::Mat& gray, int64_t t_cam_ns,
       if (inlier[j] == 0) continue;
       const std::size_t i = kept[j];
       parallax_sum += distance(prev_px[i], cur_px[i]);
-      next.push_back(Track{tracks_[i].id, cur_px[i], tracks_[i].length + 1, xb[j]});
+      next.push_back(Track{tracks_[i].id, cur_px[i], tracks_[i].length + 1, xb[j],
+                           std::move(tracks_[i].look), tracks_[i].A_look});
     }
     out.mean_parallax_px = next.empty() ? 0.0 : parallax_sum / static_cast<double>(next.size());
     out.lost_features += static_cast<int>(n - next.size());
@@ -211,6 +213,11 @@ TrackedFrame FeatureTracker::track(const cv::Mat& gray, int64_t t_cam_ns,
   }
 
   detect(image, out);
+  if (options_.affine_refine) {
+    for (Track& t : tracks_) {
+      if (t.length == 1) anchor(image, t, t.px);
+    }
+  }
 
   out.features.reserve(tracks_.size());
   for (const Track& t : tracks_) {
@@ -389,6 +396,42 @@ std::vector<uchar> FeatureTracker::translation_ransac(const std::vector<Vec3>& d
   return mask;
 }
 
+void FeatureTracker::anchor(const cv::Mat& image, Track& track, const cv::Point2f& px) const {
+  auto look = make_affine_template(image, Vec2(px.x, px.y), options_.affine_half_px,
+                                   options_.affine_min_eigen);
+  track.look = look ? std::make_shared<const AffineTemplate>(std::move(*look)) : nullptr;
+  track.A_look = Mat2::Identity();
+}
+
+void FeatureTracker::refine(const cv::Mat& image, Track& track, cv::Point2f& px,
+                            TrackedFrame& out) const {
+  if (!track.look) {
+    anchor(image, track, px);  // a patch without texture then may have it now
+    return;
+  }
+  const auto fit = align_affine(*track.look, image, track.A_look, Vec2(px.x, px.y),
+                                options_.affine_max_iterations, options_.affine_epsilon_px);
+  const bool trusted = fit &&
+                       (fit->p - Vec2(px.x, px.y)).norm() <= options_.affine_max_correction_px &&
+                       fit->residual_rms <= options_.affine_max_residual_ratio * track.look->stddev;
+  if (!trusted) {
+    // The patch no longer looks like its first look (occlusion, lighting, a wrong basin):
+    // KLT's answer stands and the patch is re-taken there.
+    anchor(image, track, px);
+    ++out.affine_reanchored;
+    return;
+  }
+  px = cv::Point2f(static_cast<float>(fit->p.x()), static_cast<float>(fit->p.y()));
+  ++out.affine_refined;
+  const double zoom = std::sqrt(fit->A.determinant());
+  if (zoom > options_.affine_max_zoom || zoom < 1.0 / options_.affine_max_zoom) {
+    anchor(image, track, px);  // a patch scaled far from its sampling blurs or aliases
+    ++out.affine_reanchored;
+  } else {
+    track.A_look = fit->A;
+  }
+}
+
 void FeatureTracker::detect(const cv::Mat& image, TrackedFrame& out) {
   const int free_slots = options_.max_features - static_cast<int>(tracks_.size());
   if (free_slots <= 0) return;
@@ -472,7 +515,7 @@ void FeatureTracker::detect(const cv::Mat& image, TrackedFrame& out) {
         const int iy = cvRound(p.y);
         if (ix < 0 || iy < 0 || ix >= mask.cols || iy >= mask.rows) continue;
         if (mask.at<uchar>(iy, ix) == 0) continue;
-        tracks_.push_back(Track{next_id_++, p, 1, Vec2::Zero()});
+        tracks_.push_back(Track{next_id_++, p, 1, Vec2::Zero(), nullptr, Mat2::Identity()});
         cv::circle(mask, cv::Point(ix, iy), options_.min_distance_px, cv::Scalar(0), -1);
         ++count[c];
         ++added;

@@ -3,12 +3,14 @@
 // grid-based top-up, producing undistorted normalized observations with stable ids.
 
 #include <cstdint>
+#include <memory>
 #include <opencv2/core.hpp>
 #include <optional>
 #include <vector>
 
 #include "core/camera.hpp"
 #include "core/geometry.hpp"
+#include "vio/affine_patch.hpp"
 
 namespace vn::vio {
 
@@ -34,6 +36,14 @@ struct TrackerOptions {
   bool use_clahe{true};           ///< equalize low-contrast images before tracking
   double clahe_min_stddev{20.0};  ///< image intensity std-dev below which CLAHE is applied
   double clahe_clip_limit{3.0};   ///< CLAHE contrast clip limit
+  bool affine_refine{true};  ///< align each track to its first look (affine): stops KLT's slide
+  int affine_half_px{7};     ///< affine template half-side: (2h+1)² pixels
+  int affine_max_iterations{10};          ///< Gauss-Newton steps per alignment
+  double affine_epsilon_px{0.02};         ///< converged when no patch corner moves more [px]
+  double affine_max_correction_px{1.5};   ///< farther from KLT's answer: not trusted, re-anchor
+  double affine_max_residual_ratio{0.5};  ///< residual RMS / patch std-dev above this: re-anchor
+  double affine_min_eigen{20.0};  ///< per-pixel gradient energy [gray²/px²] a template needs
+  double affine_max_zoom{1.4};    ///< patch scaled beyond [1/z, z]: re-take it (blur, aliasing)
 };
 
 /// One feature seen in one frame.
@@ -54,6 +64,8 @@ struct TrackedFrame {
   int klt_outliers{0};       ///< tracks dropped by KLT status or the forward-backward check
   int ransac_outliers{0};    ///< tracks dropped by the epipolar RANSAC
   double mean_klt_error{0};  ///< mean KLT patch residual of the forward tracks (diagnostic)
+  int affine_refined{0};     ///< tracks moved onto their anchored patch
+  int affine_reanchored{0};  ///< tracks whose patch was re-taken (looked too different, zoomed)
 };
 
 /// Pixel ↔ normalized-coordinate conversions for one calibrated camera.
@@ -103,7 +115,13 @@ class FeatureTracker {
     cv::Point2f px;
     int length;
     Vec2 xy_norm;  // undistorted px, computed once when the track gets this position
+    std::shared_ptr<const AffineTemplate> look;  // the patch as it was when (re-)anchored
+    Mat2 A_look{Mat2::Identity()};               // where that patch lies now: y = A·x + px
   };
+
+  // Moves `px` onto the track's anchored patch (or re-anchors it there); counts in `out`.
+  void refine(const cv::Mat& image, Track& track, cv::Point2f& px, TrackedFrame& out) const;
+  void anchor(const cv::Mat& image, Track& track, const cv::Point2f& px) const;
 
   void detect(const cv::Mat& image, TrackedFrame& out);
   [[nodiscard]] std::vector<uchar> epipolar_inliers(const std::vector<cv::Point2f>& prev_px,
