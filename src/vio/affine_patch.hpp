@@ -14,8 +14,6 @@
 
 namespace vn::vio {
 
-using Mat2 = Eigen::Matrix2d;
-
 /// A square patch of a gray image with its inverse-compositional Jacobian and Hessian.
 struct AffineTemplate {
   int half{7};                ///< patch spans [-half, half]² pixels around its centre
