@@ -96,7 +96,8 @@ struct BenchOptions {
   double affine_eps{-1.0};    // its convergence step [px], < 0 = default
   int fej{-1};                // first-estimate Jacobians on (1) / off (0), < 0 = default
   int dynamic_init{-1};       // engine in-motion solve on (1) / off (0: v = 0 guess), < 0 = default
-  std::string tracks{"klt"};  // what the filter sees: klt (the front end) | truth (diagnosis)
+  int dynamic_init_attempts{0};    // engine in-motion solves before the v = 0 fallback, 0 = default
+  std::string tracks{"klt"};       // what the filter sees: klt (the front end) | truth (diagnosis)
   double truth_noise_px{0.0};      // truth tracks: white pixel noise added per observation [px]
   bool track_stats{false};         // measure the front end's tracks against the truth, by age
   double track_stats_from_s{0.0};  // those statistics skip the first seconds (e.g. a climb)
@@ -465,6 +466,9 @@ RunResult run_one(const BenchOptions& bo, const Sequence& seq, uint64_t seed) {
   if (bo.affine_eps > 0.0) vio_options.tracker.affine_epsilon_px = bo.affine_eps;
   if (bo.fej >= 0) vio_options.filter.first_estimate_jacobians = bo.fej != 0;
   if (bo.dynamic_init >= 0) vio_options.filter.dynamic_init_solve = bo.dynamic_init != 0;
+  if (bo.dynamic_init_attempts > 0) {
+    vio_options.filter.dynamic_init_attempts = bo.dynamic_init_attempts;
+  }
   auto engine = vn::vio::VioEngine::create(vio_options, calib);
   if (!engine) {
     res.error = engine.error().message;
@@ -477,6 +481,7 @@ RunResult run_one(const BenchOptions& bo, const Sequence& seq, uint64_t seed) {
   const int64_t shift_ns = vn::s_to_ns(o.timeshift_cam_imu_s);
   const int64_t imu_period_ns = vn::s_to_ns(1.0 / o.imu_rate_hz);
   std::ofstream trace;
+  std::string last_init_error;  // the engine's last in-motion refusal (printed with --trace)
   if (!bo.trace.empty()) {
     const std::string path = bo.trace + "_" + seq.id + "_seed" + std::to_string(seed) + ".csv";
     trace.open(path);
@@ -527,6 +532,11 @@ RunResult run_one(const BenchOptions& bo, const Sequence& seq, uint64_t seed) {
                                                       })
                                   : engine->add_frame(sf->frame);
     cpu_s += thread_cpu_s() - c0 - truth_cpu_s;
+    if (trace.is_open() && engine->last_init_error() != last_init_error) {
+      last_init_error = engine->last_init_error();
+      std::fprintf(stderr, "%.2f s: in-motion solve: %s\n", vn::ns_to_s(t_imu - sim->start_ns()),
+                   last_init_error.empty() ? "(solved)" : last_init_error.c_str());
+    }
     for (const auto& s : imu) dr.add(s);
     if (trace.is_open()) {
       const auto tr = sim->truth_at(t_imu);
@@ -735,6 +745,8 @@ int main(int argc, char** argv) {
                  "its Gauss-Newton step cap (< 0 = default)");
   app.add_option("--affine-eps", bo.affine_eps, "its convergence step [px] (< 0 = default)");
   app.add_option("--fej", bo.fej, "first-estimate Jacobians 1|0 (default: the engine's)");
+  app.add_option("--dynamic-init-attempts", bo.dynamic_init_attempts,
+                 "engine: refused in-motion solves before the v = 0 fallback (0 = default)");
   app.add_option("--dynamic-init", bo.dynamic_init,
                  "engine's in-motion solve: 1 on, 0 off (v = 0 guess) (< 0 = default)");
   app.add_option("--start-at", bo.start_at_s,

@@ -52,9 +52,12 @@ struct MsckfOptions {
   double init_gyro_bias_sigma_rad_s{0.01};      ///< initial gyro bias std (in-motion init)
   double init_image_rotation_sigmas{
       3.0};  ///< still init: image rotation against the gyro fitted out, in bias sigmas
-  bool dynamic_init_solve{true};         ///< in motion: solve velocity and gravity from the tracks
-  double dynamic_init_window_s{1.0};     ///< frames (and IMU) that solve uses [s]
-  int dynamic_init_attempts{10};         ///< failed solves before the v = 0 ± sigma fallback
+  bool dynamic_init_solve{true};      ///< in motion: solve velocity and gravity from the tracks
+  double dynamic_init_window_s{1.0};  ///< frames (and IMU) that solve uses [s]
+  // A v = 0 ± 1 m/s guess at speed puts the first update's triangulation on a near-zero baseline
+  // (tiny depths) whose Jacobian then pins the speed near zero: a corridor joined at 1.4 m/s flew
+  // on a 10× small scale after 10 refusals (0.5 s), and was solved 2 s later with more patience.
+  int dynamic_init_attempts{200};  ///< failed solves (one per frame) before the v = 0 fallback
   double dynamic_init_sigma_scale{3.0};  ///< its sigmas × this (biases, shutter it neglects)
   double dynamic_init_min_velocity_sigma_m_s{0.05};  ///< floor of that velocity sigma
   double dynamic_init_min_attitude_sigma_rad{0.01};  ///< floor of that roll/pitch sigma

@@ -27,7 +27,8 @@ struct MotionRig {
   Vec3 a_wave{0.8, 0.5, -0.6};  // amplitude of the varying part (zero: constant acceleration)
   double wave_rad_s{4.0};
   Vec3 w_body{0.05, -0.1, 0.25};
-  double accel_scale{1.0};  // a mis-scaled accelerometer (a model the solve must refuse)
+  double accel_scale{1.0};   // a mis-scaled accelerometer (a model the solve must refuse)
+  double accel_from_s{0.0};  // a cruise (v0, no acceleration) until then: a join at speed
   Iso3 T_body_cam{Iso3::Identity()};
   std::vector<Vec3> points;
   double pixel_sigma_norm{0.0};
@@ -48,13 +49,18 @@ struct MotionRig {
     }
   }
   [[nodiscard]] Mat3 R(double t) const { return R0 * exp_so3(w_body * t); }
-  [[nodiscard]] Vec3 a(double t) const { return a_world + a_wave * std::sin(wave_rad_s * t); }
+  [[nodiscard]] Vec3 a(double t) const {
+    if (t < accel_from_s) return Vec3::Zero();
+    return a_world + a_wave * std::sin(wave_rad_s * (t - accel_from_s));
+  }
   [[nodiscard]] Vec3 v(double t) const {
-    return v0_world + a_world * t + a_wave * (1.0 - std::cos(wave_rad_s * t)) / wave_rad_s;
+    const double s = std::max(0.0, t - accel_from_s);
+    return v0_world + a_world * s + a_wave * (1.0 - std::cos(wave_rad_s * s)) / wave_rad_s;
   }
   [[nodiscard]] Vec3 p(double t) const {
-    return v0_world * t + 0.5 * a_world * t * t +
-           a_wave * (t - std::sin(wave_rad_s * t) / wave_rad_s) / wave_rad_s;
+    const double s = std::max(0.0, t - accel_from_s);
+    return v0_world * t + 0.5 * a_world * s * s +
+           a_wave * (s - std::sin(wave_rad_s * s) / wave_rad_s) / wave_rad_s;
   }
   [[nodiscard]] std::vector<ImuSample> imu(double until_s) const {
     std::vector<ImuSample> out;
@@ -206,18 +212,21 @@ TEST(DynamicInit, RefusesFramesTheImuDoesNotCover) {
 }
 
 // The engine started in motion: its first estimate's velocity, with the solve and without.
+// `attempts` > 0 overrides the refused solves allowed before the v = 0 fallback.
 std::optional<VioEstimate> first_estimate_in_motion(bool solve, MotionRig& rig, double* t_out,
-                                                    bool expect_solved = true) {
+                                                    bool expect_solved = true, int attempts = 0,
+                                                    double until_s = 3.0) {
   VioOptions options;
   options.filter.dynamic_init_solve = solve;
+  if (attempts > 0) options.filter.dynamic_init_attempts = attempts;
   CameraCalibration camera;
   camera.T_body_cam = rig.T_body_cam;
   auto engine = VioEngine::create(options, camera);
   EXPECT_TRUE(engine.has_value());
   if (!engine) return std::nullopt;
-  const std::vector<ImuSample> imu = rig.imu(3.0);
+  const std::vector<ImuSample> imu = rig.imu(until_s);
   size_t next_imu = 0;
-  for (int64_t t = kStart; t <= kStart + 3'000'000'000; t += kFrameNs) {
+  for (int64_t t = kStart; t <= kStart + static_cast<int64_t>(until_s * 1e9); t += kFrameNs) {
     for (; next_imu < imu.size() && imu[next_imu].t_sample_ns <= t + kImuNs; ++next_imu) {
       engine->add_imu(imu[next_imu]);
     }
@@ -269,12 +278,38 @@ TEST(Initialization, ACruiseTheImuTakesForRestIsNotInitialisedAsStill) {
   rig.a_wave = Vec3::Zero();
   rig.w_body = Vec3::Zero();
   double t_s = 0.0;
-  const auto first = first_estimate_in_motion(true, rig, &t_s, /*expect_solved=*/false);
+  // Every solve is refused (no acceleration): the fallback's first output is what is judged, so
+  // it comes after 10 refusals here, while the rig's points (3-8 m ahead) are still in view.
+  const auto first = first_estimate_in_motion(true, rig, &t_s, /*expect_solved=*/false, 10);
   ASSERT_TRUE(first.has_value());
   const double v_sigma = std::sqrt(first->velocity_covariance.trace() / 3.0);
   const double v_err = (first->v_world_m_s - rig.v(t_s)).norm();
   // Either it knows the speed or it knows it does not: never wrong by many of its sigmas.
   EXPECT_LT(v_err, 3.0 * v_sigma) << "v " << first->v_world_m_s.transpose() << " sigma " << v_sigma;
+}
+
+// Joined cruising at 1.5 m/s, the vehicle starts to accelerate 0.6 s after the solves begin
+// (two windows in). With the old patience (10 refusals, 0.5 s) the engine fell back to the v = 0
+// guess just before the window could show the acceleration; the default waits and solves it.
+TEST(Initialization, AJoinAtCruiseWaitsForTheSolveRatherThanGuessingZero) {
+  auto make_rig = [] {
+    MotionRig rig;
+    rig.v0_world = Vec3(1.5, 0.2, 0.0);
+    rig.accel_from_s = 2.6;
+    return rig;
+  };
+  MotionRig rig = make_rig();
+  double t_s = 0.0;
+  const auto solved = first_estimate_in_motion(true, rig, &t_s, /*expect_solved=*/true, 0, 8.0);
+  ASSERT_TRUE(solved.has_value());
+  EXPECT_GT(t_s, rig.accel_from_s);
+  EXPECT_NEAR(solved->v_world_m_s.norm(), rig.v(t_s).norm(), 0.1);
+
+  MotionRig rig2 = make_rig();
+  const auto guessed = first_estimate_in_motion(true, rig2, &t_s, /*expect_solved=*/false, 10, 8.0);
+  ASSERT_TRUE(guessed.has_value());
+  EXPECT_LT(t_s, rig2.accel_from_s);
+  EXPECT_LT(guessed->v_world_m_s.norm(), 0.2 * rig2.v(t_s).norm());
 }
 
 }  // namespace
