@@ -130,6 +130,7 @@ struct Service::Impl {
   std::atomic<Mode> running_mode{Mode::kOff};
   std::atomic<Mode> requested_mode{Mode::kOff};
   std::atomic<int> est_state{static_cast<int>(EstimatorState::kOff)};
+  std::atomic<bool> est_recovering{false};  // failed since it last converged (pre-arm says so)
 
   // Newest-frame slot per camera (0 primary, 1 secondary) between capture and estimator.
   std::mutex frame_mutex;
@@ -655,6 +656,7 @@ void Service::Impl::estimator_loop() {
       if (next_est) {
         const bool swap = static_cast<bool>(est);
         est = std::move(next_est);
+        est_recovering = false;  // a new estimator starts, nothing of it has failed
         running_mode = next_mode;
         last_range_fed_ns = -1;
         if (swap) {
@@ -748,7 +750,10 @@ void Service::Impl::estimate_one(Frame& frame, int64_t& last_range_fed_ns) {
   auto out = est->add_frame(frame);
   const int64_t t_done = clock.now_ns();
   update_live_view(frame, t_done);
-  est_state = static_cast<int>(est->state());
+  const EstimatorState state_now = est->state();
+  if (state_now == EstimatorState::kFailed) est_recovering = true;
+  if (state_now == EstimatorState::kConverged) est_recovering = false;
+  est_state = static_cast<int>(state_now);
   mavlink::Refusal refusal = mavlink::Refusal::kNoOutput;
   int64_t t_link = t_done;
   if (out && requested_mode.load() == Mode::kOpticalFlow &&
@@ -982,6 +987,7 @@ health::HealthSnapshot Service::Impl::build_snapshot(int64_t now) const {
   }
   in.last_output_ns = last_output_ns;
   in.estimator_state = static_cast<EstimatorState>(est_state.load());
+  in.estimator_recovering = est_recovering.load();
   in.last_range_ns = last_valid_range_ns;
   // The ladder's pick right now, labelled with its true rung (static when the FC says nothing).
   in.scale_pick = ladder.pick(now);

@@ -83,6 +83,12 @@ PreArmCheck estimator_converged(const PreArmInputs& in, const PreArmOptions& /*o
       return {"estimator_converged", CheckSeverity::kOk, "converged"};
     case EstimatorState::kInit:
     case EstimatorState::kConverging:
+      // A restarted engine initialises as a new one does, but the operator must see the
+      // failure, not a first start's "waiting" (a respawn can leave "failed" up for one frame).
+      if (in.estimator_recovering) {
+        return {"estimator_converged", CheckSeverity::kBlocking,
+                fmt::format("estimator {} after a failure", to_string(in.estimator_state))};
+      }
       return {"estimator_converged", CheckSeverity::kPending,
               fmt::format("estimator {}", to_string(in.estimator_state))};
     case EstimatorState::kOff:

@@ -54,7 +54,8 @@ struct PreArmInputs {
   bool pipeline_running{false};                          ///< capture + estimator threads alive
   std::optional<int64_t> last_output_ns;                 ///< time of the latest estimator output
   EstimatorState estimator_state{EstimatorState::kOff};  ///< latest estimator state
-  std::optional<int> flow_quality;                       ///< latest flow quality (0–255)
+  bool estimator_recovering{false};      ///< it failed since it last converged: init is a restart
+  std::optional<int> flow_quality;       ///< latest flow quality (0–255)
   bool rangefinder_healthy{false};       ///< driver reports healthy (not just configured)
   std::optional<int64_t> last_range_ns;  ///< time of the latest VALID range reading
   std::string rangefinder_problem;       ///< why no valid reading now (noisy, out of range…)

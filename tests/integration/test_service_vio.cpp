@@ -330,7 +330,7 @@ TEST(ServiceVio, HungEngineIsRestartedAfterTwoSecondsOfSilenceAndNoStalePoseIsSe
 // pose of the dead engine may follow, and the restarted engine brings the state back by itself
 // with the reset counter bumped.
 void engine_fault_reported_and_recovered(const std::string& mode) {
-  Rig r({.engine_mode = mode, .engine_n = 40});
+  Rig r({.engine_mode = mode, .engine_n = 40, .min_restart_interval_ns = 0});
   ASSERT_TRUE(r.service->start());
   // Converged first.
   ASSERT_TRUE(wait_for(

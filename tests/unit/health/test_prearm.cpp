@@ -132,6 +132,17 @@ const Breakage kBreakages[] = {
      [](PreArmInputs& i) { i.estimator_state = EstimatorState::kConverging; }},
     {"vio", "estimator_converged", CheckSeverity::kPending,
      [](PreArmInputs& i) { i.estimator_state = EstimatorState::kInit; }},
+    // The same states after a failure (an engine restarted): the failure blocks, by name.
+    {"vio", "estimator_converged", CheckSeverity::kBlocking,
+     [](PreArmInputs& i) {
+       i.estimator_state = EstimatorState::kInit;
+       i.estimator_recovering = true;
+     }},
+    {"vio", "estimator_converged", CheckSeverity::kBlocking,
+     [](PreArmInputs& i) {
+       i.estimator_state = EstimatorState::kConverging;
+       i.estimator_recovering = true;
+     }},
     {"vio", "estimator_converged", CheckSeverity::kBlocking,
      [](PreArmInputs& i) { i.estimator_state = EstimatorState::kDegraded; }},
     {"vio", "estimator_converged", CheckSeverity::kBlocking,
