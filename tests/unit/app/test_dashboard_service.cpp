@@ -116,14 +116,14 @@ TEST(DashboardService, LiveViewServesTheTrackedFeaturesOfTheServedFrame) {
       },
       30s))
       << f.dump();
-  EXPECT_EQ(f["width"], 160);  // already ≤ 320 px: not scaled
-  EXPECT_EQ(f["height"], 120);
+  EXPECT_EQ(f["width"], vn::testing::kSmallWidth);  // already ≤ 320 px: not scaled
+  EXPECT_EQ(f["height"], vn::testing::kSmallHeight);
   EXPECT_EQ(f["featuresAvailable"], true);
   for (const auto& p : f["points"]) {
     EXPECT_GE(p[0].get<double>(), 0.0);
-    EXPECT_LT(p[0].get<double>(), 160.0);
+    EXPECT_LT(p[0].get<double>(), vn::testing::kSmallWidth);
     EXPECT_GE(p[1].get<double>(), 0.0);
-    EXPECT_LT(p[1].get<double>(), 120.0);
+    EXPECT_LT(p[1].get<double>(), vn::testing::kSmallHeight);
   }
   // The image of that very frame (kept for a few frames) is a JPEG of that size.
   const std::string t = std::to_string(f["t_ns"].get<int64_t>());
@@ -138,8 +138,8 @@ TEST(DashboardService, LiveViewServesTheTrackedFeaturesOfTheServedFrame) {
   auto* bytes = reinterpret_cast<unsigned char*>(r->body.data());
   const auto size = static_cast<unsigned long>(r->body.size());  // NOLINT(google-runtime-int)
   ASSERT_EQ(tjDecompressHeader3(tj, bytes, size, &w, &h, &sub, &space), 0);
-  EXPECT_EQ(w, 160);
-  EXPECT_EQ(h, 120);
+  EXPECT_EQ(w, vn::testing::kSmallWidth);
+  EXPECT_EQ(h, vn::testing::kSmallHeight);
   cv::Mat img(h, w, CV_8UC1);
   ASSERT_EQ(tjDecompress2(tj, bytes, size, img.data, w, 0, h, TJPF_GRAY, 0), 0);
   tjDestroy(tj);
@@ -165,8 +165,8 @@ TEST(DashboardService, WithoutABoardViewCaptureTakesTheCamerasOwnFrame) {
     ASSERT_EQ(r->status, 200) << r->body;
     const auto j = nlohmann::json::parse(r->body);
     // The simulated ground has no board: captured, not accepted, with the detector's reason.
-    EXPECT_EQ(j["width"], 160);
-    EXPECT_EQ(j["height"], 120);
+    EXPECT_EQ(j["width"], vn::testing::kSmallWidth);
+    EXPECT_EQ(j["height"], vn::testing::kSmallHeight);
     EXPECT_EQ(j["accepted"], false);
     EXPECT_TRUE(j["reason"].is_string());
     EXPECT_GT(j["tNs"].get<int64_t>(), last_t);  // a fresh frame each time

@@ -4,10 +4,43 @@
 #include "app/sim_service.hpp"
 #include "core/config.hpp"
 #include "core/time.hpp"
+#include "estimators/optical_flow.hpp"
+#include "estimators/optical_flow_sim.hpp"
+#include "sim/simulator.hpp"
 #include "support/small_sim.hpp"
 
 namespace vn::app {
 namespace {
+
+// The service tests judge "converged", "armable" and a MAVLink ACTIVE heartbeat in windows whose
+// place on the path depends on how fast the machine starts the service. That is only sound if the
+// shared world's flow clears the gate everywhere on its path, with room: checked here over 30 s of
+// the figure-eight, frame by frame, through the estimator the service runs.
+TEST(TestWorld, FlowQualityClearsTheGateWithRoomAlongTheWholePath) {
+  const SimWorldOptions wo = vn::testing::small_world_options(30.0);  // 3½ of its low stretches
+  auto s = sim::Simulator::create(wo.sim);
+  ASSERT_TRUE(s) << s.error().describe();
+  estimators::EstimatorParams p;
+  p.config = vn::testing::small_flow_config("udp://127.0.0.1:1", "/nonexistent");
+  p.camera = estimators::simrun::calibration_of(*s);
+  auto est = estimators::OpticalFlowEstimator::create(p);
+  ASSERT_TRUE(est) << est.error().describe();
+  const auto samples = estimators::simrun::run(*s, **est);
+  ASSERT_GT(samples.size(), 500u);
+  const int64_t t0 = samples.front().out.t_ns;
+  int judged = 0;
+  int min_quality = 255;
+  int not_converged = 0;
+  for (const auto& x : samples) {
+    if (x.out.t_ns - t0 < 2 * kNsPerSec) continue;  // start-up: first frame, convergence streak
+    ++judged;
+    min_quality = std::min(min_quality, x.out.flow->flow_quality);
+    if (x.out.state != EstimatorState::kConverged) ++not_converged;
+  }
+  ASSERT_GT(judged, 500);
+  EXPECT_GE(min_quality, 2 * p.config.flow_quality_min) << "the lowest quality on the path";
+  EXPECT_EQ(not_converged, 0) << "outputs not converged after the start";
+}
 
 TEST(FlowVelocity, FollowsDesignSignConvention) {
   // DESIGN §6: integrated_y = ∫ωy dt + vx·dt/h, integrated_x = ∫ωx dt − vy·dt/h (FRD axes).
