@@ -94,8 +94,10 @@ struct BenchOptions {
   int affine_half{-1};        // its template half-side [px], < 0 = default
   int affine_iterations{-1};  // its Gauss-Newton step cap, < 0 = default
   double affine_eps{-1.0};    // its convergence step [px], < 0 = default
-  int fej{-1};                // first-estimate Jacobians on (1) / off (0), < 0 = default
-  int dynamic_init{-1};       // engine in-motion solve on (1) / off (0: v = 0 guess), < 0 = default
+  double unresolved{-1.0};    // engine's unresolved-baseline sigmas (0 = off), < 0 = default
+  double unresolved_cap{-1.0};  // its noise cap in pixel sigmas, < 0 = default
+  int fej{-1};                  // first-estimate Jacobians on (1) / off (0), < 0 = default
+  int dynamic_init{-1};  // engine in-motion solve on (1) / off (0: v = 0 guess), < 0 = default
   int dynamic_init_attempts{0};    // engine in-motion solves before the v = 0 fallback, 0 = default
   std::string tracks{"klt"};       // what the filter sees: klt (the front end) | truth (diagnosis)
   double truth_noise_px{0.0};      // truth tracks: white pixel noise added per observation [px]
@@ -465,6 +467,10 @@ RunResult run_one(const BenchOptions& bo, const Sequence& seq, uint64_t seed) {
   if (bo.affine_iterations > 0) vio_options.tracker.affine_max_iterations = bo.affine_iterations;
   if (bo.affine_eps > 0.0) vio_options.tracker.affine_epsilon_px = bo.affine_eps;
   if (bo.fej >= 0) vio_options.filter.first_estimate_jacobians = bo.fej != 0;
+  if (bo.unresolved >= 0.0) vio_options.filter.unresolved_baseline_sigmas = bo.unresolved;
+  if (bo.unresolved_cap >= 0.0) {
+    vio_options.filter.unresolved_baseline_max_noise_sigmas = bo.unresolved_cap;
+  }
   if (bo.dynamic_init >= 0) vio_options.filter.dynamic_init_solve = bo.dynamic_init != 0;
   if (bo.dynamic_init_attempts > 0) {
     vio_options.filter.dynamic_init_attempts = bo.dynamic_init_attempts;
@@ -744,6 +750,9 @@ int main(int argc, char** argv) {
   app.add_option("--affine-iterations", bo.affine_iterations,
                  "its Gauss-Newton step cap (< 0 = default)");
   app.add_option("--affine-eps", bo.affine_eps, "its convergence step [px] (< 0 = default)");
+  app.add_option(
+      "--unresolved-baseline-sigmas", bo.unresolved,
+      "engine: tracks on a baseline below this many sigmas inform rotation only (0 off)");
   app.add_option("--fej", bo.fej, "first-estimate Jacobians 1|0 (default: the engine's)");
   app.add_option("--dynamic-init-attempts", bo.dynamic_init_attempts,
                  "engine: refused in-motion solves before the v = 0 fallback (0 = default)");

@@ -612,6 +612,11 @@ Result<VioEngine> VioEngine::create(const VioOptions& options, const CameraCalib
     return fail(ErrorCode::kInvalidArgument, "vio filter.init_window_s: must be > 0, got {}",
                 f.init_window_s);
   }
+  if (!(f.unresolved_baseline_sigmas >= 0.0) || !(f.unresolved_baseline_max_noise_sigmas >= 0.0)) {
+    return fail(ErrorCode::kInvalidArgument,
+                "vio filter: unresolved_baseline_sigmas and its noise cap must be >= 0, got {} {}",
+                f.unresolved_baseline_sigmas, f.unresolved_baseline_max_noise_sigmas);
+  }
   VioOptions resolved = options;
   resolved.filter.focal_px = 0.5 * (camera.fx + camera.fy);
   return VioEngine(std::make_unique<Impl>(resolved, camera));

@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <limits>
 #include <unordered_set>
 
 namespace vn::vio {
@@ -439,6 +440,36 @@ bool MsckfFilter::feature_jacobian(const Track& track, bool use_plane, MatX& H_o
     H_x.block<2, 6>(2 * j, kImuDim + kCloneDim * idx[static_cast<size_t>(j)]) = Hc;
     H_f.block<2, 3>(2 * j, 0) = Hf;
     r.segment<2>(2 * j) = xy[static_cast<size_t>(j)] - *h;
+  }
+  if (options_.unresolved_baseline_sigmas > 0.0 && !plane) {
+    // Clones that barely moved apart in the estimate (a creep the zero-velocity updates took
+    // for rest) give a baseline whose direction is noise; the tracks fit to it triangulate at
+    // tiny depths, and their translation Jacobian (∝ 1/depth) would pin the speed near the
+    // estimate's wrong zero. What the baseline's uncertainty could move such a track by becomes
+    // noise. On the floor the depth is known, so a short baseline is no hazard there.
+    const auto a = kImuDim + kCloneDim * idx.front() + 3;
+    const auto c = kImuDim + kCloneDim * idx.back() + 3;
+    const Vec3 b = clones_[static_cast<size_t>(idx.back())].p_world_m -
+                   clones_[static_cast<size_t>(idx.front())].p_world_m;
+    const Mat3 cov =
+        P_.block<3, 3>(a, a) + P_.block<3, 3>(c, c) - P_.block<3, 3>(a, c) - P_.block<3, 3>(c, a);
+    const double sigma_b = std::sqrt(std::max(0.0, cov.trace()));
+    if (b.norm() <= options_.unresolved_baseline_sigmas * sigma_b) {
+      double depth_min = std::numeric_limits<double>::infinity();
+      for (int j = 0; j < m; ++j) {
+        const Iso3& T_wc = poses[static_cast<size_t>(j)];
+        depth_min = std::min(depth_min, (T_wc.inverse() * *p_f).z());
+      }
+      // Capped: uncapped, a slow ramp's weakened updates grow the baseline's sigma, which
+      // weakens the next ones (corridor seed 2 lost its speed over a 0.04 m/s² ramp).
+      const double extra_norm =
+          std::min(sigma_b / std::max(depth_min, options_.min_depth_m),
+                   options_.unresolved_baseline_max_noise_sigmas * sigma_norm);
+      const double w = sigma_norm / std::sqrt(sigma_norm * sigma_norm + extra_norm * extra_norm);
+      H_x *= w;  // whitened to the pixel noise the caller assumes for every row
+      H_f *= w;
+      r *= w;
+    }
   }
   // Project onto the left nullspace of H_f so the point's error drops out.
   const Eigen::HouseholderQR<Eigen::MatrixXd> qr(H_f);

@@ -32,7 +32,12 @@ struct MsckfOptions {
   double focal_px{400.0};                ///< converts pixel noise to normalized (engine: camera fx)
   double max_triangulation_rms_px{5.0};  ///< tracks whose triangulation fits worse are dropped
   double min_ray_angle_rad{0.01};        ///< tracks with less parallax are not triangulated
-  double chi2_multiplier{1.0};           ///< scales the 95% chi-square gate (>1 looser)
+  /// A track whose estimated baseline (first to last clone) is below this many of its sigmas
+  /// gets its noise grown by that baseline's sigma over its depth, so an update cannot pin the
+  /// speed on a baseline whose direction is noise (0 = off; corridor b: worst seed 2.84 → 1.02 m).
+  double unresolved_baseline_sigmas{4.0};
+  double unresolved_baseline_max_noise_sigmas{4.0};  ///< cap on that growth, in pixel sigmas
+  double chi2_multiplier{1.0};                       ///< scales the 95% chi-square gate (>1 looser)
   bool first_estimate_jacobians{
       false};  ///< FEJ: updates add no yaw information (consistency); not better measured yet
   bool ground_plane{true};                 ///< with a range floor, downward tracks lie on it

@@ -385,6 +385,62 @@ TEST(Update, WindowSlidesAndGatesAnOutlierTrack) {
   EXPECT_EQ(filter.check_divergence(), Divergence::kNone);
 }
 
+// The end of a still spell that was really a creep: the filter believes v = 0 ± 0.012 m/s (what
+// the zero-velocity updates leave), the vehicle drifts at 0.05 m/s. Its clones then sit mm apart
+// in a direction that is noise; the tracks fit to them triangulate at a few cm and their
+// translation Jacobian (∝ 1/depth) would claim the speed to mm/s — at the wrong value. Returns
+// the velocity NEES after the first feature update and the velocity sigma [m/s] it leaves.
+std::pair<double, double> creep_update(double unresolved_baseline_sigmas) {
+  Scene scene;
+  scene.v_true = Vec3(0.05, 0.0, 0.0);
+  scene.a_true = Vec3::Zero();  // a steady creep: the IMU cannot see it
+  scene.p0 = Vec3(0.0, 0.0, 1.5);
+  MsckfOptions options;
+  options.max_clones = 11;
+  options.unresolved_baseline_sigmas = unresolved_baseline_sigmas;
+  MsckfFilter filter(options, scene.T_body_cam);
+  ImuState s0;
+  s0.t_ns = kStart;
+  s0.p_world_m = scene.p0;
+  s0.v_world_m_s = Vec3(0.009, 0.004, 0.0);  // what the spell left: near zero, direction noise
+  Mat15 P = Mat15::Zero();
+  P.block<3, 3>(kTheta, kTheta) = Mat3::Identity() * 1e-6;
+  P.block<3, 3>(kPos, kPos) = Mat3::Identity() * 1e-6;
+  P.block<3, 3>(kVel, kVel) = Mat3::Identity() * 0.012 * 0.012;
+  P.block<3, 3>(kBg, kBg) = Mat3::Identity() * 1e-8;
+  P.block<3, 3>(kBa, kBa) = Mat3::Identity() * 1e-4;
+  filter.initialize(s0, P);
+  const std::vector<uint64_t> ids = scene.ids();
+  int64_t t = kStart;
+  const uint64_t frames = 11;
+  for (uint64_t frame = 1; frame <= frames; ++frame) {
+    const auto xy = scene.advance(filter, t, frame);
+    if (!xy) return {-1.0, -1.0};
+    filter.update_features(frame, ids, *xy, true);
+  }
+  filter.update_features(frames + 1, {}, {}, false);
+  if (filter.stats().feature_updates != 1) return {-2.0, -2.0};
+  const double t_last = 0.05 * static_cast<double>(frames - 1);
+  const Vec3 v_err = filter.state().v_world_m_s - scene.velocity(t_last);
+  const Mat3 Pv = filter.covariance().block<3, 3>(kVel, kVel);
+  return {v_err.dot(Pv.ldlt().solve(v_err)), std::sqrt(Pv.trace() / 3.0)};
+}
+
+TEST(Update, ATrackOnAnUnresolvedBaselineClaimsLessAboutTheSpeed) {
+  // Without the rule the first update is confidently wrong (NEES in the hundreds): the mechanism.
+  const auto [nees_off, sigma_off] = creep_update(0.0);
+  ASSERT_GE(nees_off, 0.0) << "the rig did not run (" << nees_off << ")";
+  EXPECT_GT(nees_off, 100.0) << "sigma " << sigma_off;
+  // With it (the defaults) the same update is far less inconsistent (42.8 against 237 here):
+  // not fully consistent — the cap on the extra noise keeps a slow ramp's updates strong.
+  const MsckfOptions defaults;
+  ASSERT_GT(defaults.unresolved_baseline_sigmas, 0.0);
+  const auto [nees, sigma] = creep_update(defaults.unresolved_baseline_sigmas);
+  ASSERT_GE(nees, 0.0) << "the rig did not run (" << nees << ")";
+  EXPECT_LT(nees, 0.25 * nees_off) << "velocity NEES with the rule; sigma " << sigma;
+  EXPECT_GT(sigma, sigma_off);  // it claims less
+}
+
 // Information the filter holds about a rotation of the whole world about gravity (yaw), which
 // no camera or IMU can observe: Nᵀ P⁻¹ N, N = (δθ = e3, δp = e3×p, δv = e3×v) on the IMU and
 // (e3, e3×p) on each clone, all at the points the Jacobians were taken (after a propagation the
@@ -608,6 +664,11 @@ TEST(VioEngine, RejectsBadOptions) {
   auto e2 = VioEngine::create(options, CameraCalibration{});
   ASSERT_FALSE(e2.has_value());
   EXPECT_NE(e2.error().message.find("max_clones"), std::string::npos);
+  VioOptions o3;
+  o3.filter.unresolved_baseline_sigmas = -1.0;
+  auto e3 = VioEngine::create(o3, CameraCalibration{});
+  ASSERT_FALSE(e3.has_value());
+  EXPECT_NE(e3.error().message.find("unresolved_baseline_sigmas"), std::string::npos);
 }
 
 TEST(VioEngine, ResetCountsUpAndForgetsTheState) {
