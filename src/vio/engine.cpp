@@ -617,6 +617,10 @@ Result<VioEngine> VioEngine::create(const VioOptions& options, const CameraCalib
                 "vio filter: unresolved_baseline_sigmas and its noise cap must be >= 0, got {} {}",
                 f.unresolved_baseline_sigmas, f.unresolved_baseline_max_noise_sigmas);
   }
+  if (f.update_iterations < 1 || f.update_iterations > 10) {
+    return fail(ErrorCode::kInvalidArgument, "vio filter.update_iterations: must be 1..10, got {}",
+                f.update_iterations);
+  }
   VioOptions resolved = options;
   resolved.filter.focal_px = 0.5 * (camera.fx + camera.fy);
   return VioEngine(std::make_unique<Impl>(resolved, camera));

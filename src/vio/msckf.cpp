@@ -422,8 +422,9 @@ bool MsckfFilter::feature_jacobian(const Track& track, bool use_plane, MatX& H_o
   VecX r(2 * m + extra);
   if (plane) {
     // The floor as a whitened measurement of the point's height (no state Jacobian).
-    H_f(2 * m, 2) = plane->weight;
-    r(2 * m) = plane->weight * (plane->z_world_m - p_f->z());
+    const Eigen::Index plane_row = Eigen::Index{2} * m;
+    H_f(plane_row, 2) = plane->weight;
+    r(plane_row) = plane->weight * (plane->z_world_m - p_f->z());
   }
   for (int j = 0; j < m; ++j) {
     Eigen::Matrix<double, 2, 6> Hc;
@@ -437,9 +438,11 @@ bool MsckfFilter::feature_jacobian(const Track& track, bool use_plane, MatX& H_o
       const Clone& c = clones_[static_cast<size_t>(idx[static_cast<size_t>(j)])];
       Hc.leftCols<3>() += Hf * skew(c.p_world_m - c.p_first_world_m);
     }
-    H_x.block<2, 6>(2 * j, kImuDim + kCloneDim * idx[static_cast<size_t>(j)]) = Hc;
-    H_f.block<2, 3>(2 * j, 0) = Hf;
-    r.segment<2>(2 * j) = xy[static_cast<size_t>(j)] - *h;
+    const Eigen::Index row = Eigen::Index{2} * j;
+    const Eigen::Index col = kImuDim + Eigen::Index{kCloneDim} * idx[static_cast<size_t>(j)];
+    H_x.block<2, 6>(row, col) = Hc;
+    H_f.block<2, 3>(row, 0) = Hf;
+    r.segment<2>(row) = xy[static_cast<size_t>(j)] - *h;
   }
   if (options_.unresolved_baseline_sigmas > 0.0 && !plane) {
     // Clones that barely moved apart in the estimate (a creep the zero-velocity updates took
@@ -487,6 +490,46 @@ bool MsckfFilter::plane_usable() const {
   return -axis_world.z() > options_.ground_plane_min_down;
 }
 
+namespace {
+
+// QR compression: the same information in at most H.cols() rows (the noise stays isotropic).
+void compress_rows(MatX& H, VecX& r) {
+  const auto n = H.cols();
+  if (H.rows() <= n) return;
+  const Eigen::HouseholderQR<MatX> qr(H);
+  r.applyOnTheLeft(qr.householderQ().adjoint());
+  const MatX R_full = qr.matrixQR().topRows(n).triangularView<Eigen::Upper>();
+  H = R_full;
+  const VecX r_head = r.head(n);
+  r = r_head;
+}
+
+}  // namespace
+
+void MsckfFilter::stack_tracks(const std::vector<const Track*>& tracks, bool use_plane, MatX& H,
+                               VecX& r) const {
+  std::vector<MatX> Hs;
+  std::vector<VecX> rs;
+  Eigen::Index total_rows = 0;
+  for (const Track* t : tracks) {
+    MatX Ht;
+    VecX rt;
+    if (!feature_jacobian(*t, use_plane, Ht, rt)) continue;
+    total_rows += Ht.rows();
+    Hs.push_back(std::move(Ht));
+    rs.push_back(std::move(rt));
+  }
+  H.resize(total_rows, P_.rows());
+  r.resize(total_rows);
+  Eigen::Index row = 0;
+  for (size_t i = 0; i < Hs.size(); ++i) {
+    H.middleRows(row, Hs[i].rows()) = Hs[i];
+    r.segment(row, rs[i].rows()) = rs[i];
+    row += Hs[i].rows();
+  }
+  compress_rows(H, r);
+}
+
 void MsckfFilter::update_with_tracks(std::vector<Track>& tracks) {
   stats_.features_used = 0;
   stats_.features_rejected = 0;
@@ -500,9 +543,7 @@ void MsckfFilter::update_with_tracks(std::vector<Track>& tracks) {
   }
   const double sigma = options_.pixel_noise_px / options_.focal_px;
   const double var = sigma * sigma;
-  std::vector<MatX> Hs;
-  std::vector<VecX> rs;
-  Eigen::Index total_rows = 0;
+  std::vector<const Track*> used;
   double ratio_sum = 0.0;
   int candidates = 0;
   // Over a known floor only floor-consistent tracks are used: a free triangulation would take
@@ -526,9 +567,7 @@ void MsckfFilter::update_with_tracks(std::vector<Track>& tracks) {
       continue;
     }
     if (on_plane) ++stats_.plane_features;
-    total_rows += H.rows();
-    Hs.push_back(std::move(H));
-    rs.push_back(std::move(r));
+    used.push_back(&t);
   }
   stats_.features_rejected_total += stats_.features_rejected;
   if (candidates > 0) {
@@ -536,27 +575,48 @@ void MsckfFilter::update_with_tracks(std::vector<Track>& tracks) {
     high_chi2_frames_ =
         stats_.last_chi2_ratio > options_.diverge_chi2_ratio ? high_chi2_frames_ + 1 : 0;
   }
-  if (Hs.empty()) return;
-  const auto n = P_.rows();
-  MatX H(total_rows, n);
-  VecX r(total_rows);
-  Eigen::Index row = 0;
-  for (size_t i = 0; i < Hs.size(); ++i) {
-    H.middleRows(row, Hs[i].rows()) = Hs[i];
-    r.segment(row, rs[i].rows()) = rs[i];
-    row += Hs[i].rows();
+  if (used.empty()) return;
+  MatX H;
+  VecX r;
+  stack_tracks(used, on_plane, H, r);
+  if (options_.update_iterations <= 1) {
+    ekf_update(H, r, var);
+  } else {
+    // Iterated EKF (Gauss-Newton on the same prior): x_{i+1} = x0 ⊕ K_i (r_i + H_i (x_i ⊖ x0)),
+    // with H_i, r_i re-triangulated at x_i; the covariance takes the last linearisation.
+    const auto n = P_.rows();
+    const ImuState state0 = state_;
+    const std::deque<Clone> clones0 = clones_;
+    VecX delta = VecX::Zero(n);
+    for (int it = 0;; ++it) {
+      const MatX HP = H * P_;
+      MatX S = HP * H.transpose();
+      S.diagonal().array() += var;
+      const MatX K = S.ldlt().solve(HP).transpose();
+      VecX rhs = r;
+      rhs.noalias() += H * delta;
+      const VecX dx = K * rhs;
+      state_ = state0;
+      clones_ = clones0;
+      inject(dx);
+      const bool converged = (dx - delta).norm() < 1e-9;
+      delta = dx;
+      MatX H_next;
+      VecX r_next;
+      if (!converged && it + 1 < options_.update_iterations)
+        stack_tracks(used, on_plane, H_next, r_next);
+      if (H_next.rows() == 0) {
+        // Last iteration (or nothing triangulates at the new estimate): P from this K and H.
+        const MatX IKH = MatX::Identity(n, n) - K * H;
+        const MatX P_new = IKH * P_ * IKH.transpose() + var * K * K.transpose();
+        P_ = 0.5 * (P_new + P_new.transpose());
+        break;
+      }
+      H = std::move(H_next);
+      r = std::move(r_next);
+    }
   }
-  if (total_rows > n) {
-    // QR compression: the same information in at most n rows (noise stays isotropic).
-    const Eigen::HouseholderQR<MatX> qr(H);
-    r.applyOnTheLeft(qr.householderQ().adjoint());
-    const MatX R_full = qr.matrixQR().topRows(n).triangularView<Eigen::Upper>();
-    H = R_full;
-    const VecX r_head = r.head(n);
-    r = r_head;
-  }
-  ekf_update(H, r, var);
-  stats_.features_used = static_cast<int>(Hs.size());
+  stats_.features_used = static_cast<int>(used.size());
   ++stats_.feature_updates;
 }
 

@@ -38,6 +38,10 @@ struct MsckfOptions {
   double unresolved_baseline_sigmas{4.0};
   double unresolved_baseline_max_noise_sigmas{4.0};  ///< cap on that growth, in pixel sigmas
   double chi2_multiplier{1.0};                       ///< scales the 95% chi-square gate (>1 looser)
+  /// Feature-update passes, each re-triangulating at the state the last one reached (iterated
+  /// EKF; 1 = plain EKF): a track linearised at a wrong scale claims a wrong Jacobian (corridor b
+  /// worst seed 1.02 → 0.70 m, none past the 2 m line; 2 and 6 passes were worse there).
+  int update_iterations{3};
   bool first_estimate_jacobians{
       false};  ///< FEJ: updates add no yaw information (consistency); not better measured yet
   bool ground_plane{true};                 ///< with a range floor, downward tracks lie on it
@@ -269,6 +273,10 @@ class MsckfFilter {
   /// Builds the nullspace-projected residual/Jacobian of one track; false if unusable.
   bool feature_jacobian(const Track& track, bool use_plane, MatX& H_out, VecX& r_out) const;
   void update_with_tracks(std::vector<Track>& tracks);
+  /// Stacks the tracks' residuals and Jacobians at the current state (QR-compressed to at most
+  /// the state's dimension); tracks that no longer triangulate are left out.
+  void stack_tracks(const std::vector<const Track*>& tracks, bool use_plane, MatX& H,
+                    VecX& r) const;
   /// Floor known and the camera looking down at it.
   [[nodiscard]] bool plane_usable() const;
 

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
 #include <optional>
 #include <random>
 #include <vector>
@@ -390,7 +391,7 @@ TEST(Update, WindowSlidesAndGatesAnOutlierTrack) {
 // in a direction that is noise; the tracks fit to them triangulate at a few cm and their
 // translation Jacobian (∝ 1/depth) would claim the speed to mm/s — at the wrong value. Returns
 // the velocity NEES after the first feature update and the velocity sigma [m/s] it leaves.
-std::pair<double, double> creep_update(double unresolved_baseline_sigmas) {
+std::pair<double, double> creep_update(double unresolved_baseline_sigmas, int update_iterations) {
   Scene scene;
   scene.v_true = Vec3(0.05, 0.0, 0.0);
   scene.a_true = Vec3::Zero();  // a steady creep: the IMU cannot see it
@@ -398,6 +399,7 @@ std::pair<double, double> creep_update(double unresolved_baseline_sigmas) {
   MsckfOptions options;
   options.max_clones = 11;
   options.unresolved_baseline_sigmas = unresolved_baseline_sigmas;
+  options.update_iterations = update_iterations;
   MsckfFilter filter(options, scene.T_body_cam);
   ImuState s0;
   s0.t_ns = kStart;
@@ -428,17 +430,34 @@ std::pair<double, double> creep_update(double unresolved_baseline_sigmas) {
 
 TEST(Update, ATrackOnAnUnresolvedBaselineClaimsLessAboutTheSpeed) {
   // Without the rule the first update is confidently wrong (NEES in the hundreds): the mechanism.
-  const auto [nees_off, sigma_off] = creep_update(0.0);
+  const auto [nees_off, sigma_off] = creep_update(0.0, 1);
   ASSERT_GE(nees_off, 0.0) << "the rig did not run (" << nees_off << ")";
   EXPECT_GT(nees_off, 100.0) << "sigma " << sigma_off;
-  // With it (the defaults) the same update is far less inconsistent (42.8 against 237 here):
-  // not fully consistent — the cap on the extra noise keeps a slow ramp's updates strong.
+  // With it (its default bounds) the same plain update is far less inconsistent (42.8 against
+  // 237 here): not fully consistent — the cap on the extra noise keeps a slow ramp's updates
+  // strong. (Iterating the update does the rest: IteratingTheUpdate... below.)
   const MsckfOptions defaults;
   ASSERT_GT(defaults.unresolved_baseline_sigmas, 0.0);
-  const auto [nees, sigma] = creep_update(defaults.unresolved_baseline_sigmas);
+  const auto [nees, sigma] = creep_update(defaults.unresolved_baseline_sigmas, 1);
   ASSERT_GE(nees, 0.0) << "the rig did not run (" << nees << ")";
   EXPECT_LT(nees, 0.25 * nees_off) << "velocity NEES with the rule; sigma " << sigma;
   EXPECT_GT(sigma, sigma_off);  // it claims less
+}
+
+TEST(Update, IteratingTheUpdateReTriangulatesAtTheCorrectedSpeed) {
+  // The same creep: re-linearised at the state the first pass moved to, the tracks triangulate
+  // on longer baselines and their Jacobians stop pinning the wrong speed: consistent (3-dof
+  // 99.9 %: 16.3) where the single pass is not (237 / 42.8 against 11.5 / 10.3 here).
+  for (const double k : {0.0, MsckfOptions{}.unresolved_baseline_sigmas}) {
+    const auto [nees1, sigma1] = creep_update(k, 1);
+    const auto [nees3, sigma3] = creep_update(k, 3);
+    ASSERT_GE(nees1, 0.0) << "the rig did not run (" << nees1 << ")";
+    ASSERT_GE(nees3, 0.0) << "the rig did not run (" << nees3 << ")";
+    std::printf("baseline rule %.1f: NEES %.1f (sigma %.4f) single, %.1f (sigma %.4f) iterated\n",
+                k, nees1, sigma1, nees3, sigma3);
+    EXPECT_LT(nees3, 0.5 * nees1) << "rule " << k;
+    EXPECT_LT(nees3, 16.3) << "rule " << k;
+  }
 }
 
 // Information the filter holds about a rotation of the whole world about gravity (yaw), which
@@ -462,11 +481,12 @@ double yaw_information(const MsckfFilter& filter) {
 
 // Yaw information after flying the scene's window `frames` frames with a velocity error the
 // updates correct; `first` is that information after the first propagation.
-double yaw_information_after_updates(bool fej, double& first) {
+double yaw_information_after_updates(bool fej, int update_iterations, double& first) {
   const Scene scene;
   MsckfOptions options;
   options.max_clones = 5;  // the window slides: an update every frame from frame 6 on
   options.first_estimate_jacobians = fej;
+  options.update_iterations = update_iterations;
   MsckfFilter filter(options, scene.T_body_cam);
   ImuState s0;
   s0.t_ns = kStart;
@@ -508,13 +528,24 @@ double yaw_information_after_updates(bool fej, double& first) {
 TEST(Consistency, FirstEstimateJacobiansGainNoYawInformationFromUpdates) {
   // With FEJ the updates' Jacobians and the propagation share one linearisation point per state,
   // so the feature updates add no information along the yaw direction (process noise only
-  // removes some). Linearised at the corrected means, each correction makes yaw look observed.
-  double first_fej = 0.0;
-  const double fej = yaw_information_after_updates(true, first_fej);
-  EXPECT_LE(fej, first_fej * 1.001) << "first " << first_fej << " last " << fej;
+  // removes some), iterated or not. Linearised at the corrected means, each correction makes
+  // yaw look observed: 1.8x the prior's information with the plain update, 1.4x iterated (its
+  // passes end nearer the truth, so each correction is smaller, but it is still spurious).
+  const int iterated = MsckfOptions{}.update_iterations;
+  ASSERT_GT(iterated, 1);
+  for (const int iterations : {1, iterated}) {
+    double first_fej = 0.0;
+    const double fej = yaw_information_after_updates(true, iterations, first_fej);
+    EXPECT_LE(fej, first_fej * 1.001) << iterations << ": first " << first_fej << " last " << fej;
+  }
   double first_plain = 0.0;
-  const double plain = yaw_information_after_updates(false, first_plain);
+  const double plain = yaw_information_after_updates(false, 1, first_plain);
   EXPECT_GT(plain, first_plain * 1.5) << "first " << first_plain << " last " << plain;
+  double first_iterated = 0.0;
+  const double no_fej = yaw_information_after_updates(false, iterated, first_iterated);
+  EXPECT_GT(no_fej, first_iterated * 1.2) << "first " << first_iterated << " last " << no_fej;
+  std::printf("yaw information gained without FEJ: %.2fx plain, %.2fx iterated\n",
+              plain / first_plain, no_fej / first_iterated);
 }
 
 // Engine-level helpers: a still IMU with a tilt and biases, frames with fixed features.
@@ -669,6 +700,13 @@ TEST(VioEngine, RejectsBadOptions) {
   auto e3 = VioEngine::create(o3, CameraCalibration{});
   ASSERT_FALSE(e3.has_value());
   EXPECT_NE(e3.error().message.find("unresolved_baseline_sigmas"), std::string::npos);
+  for (const int iterations : {0, 11}) {
+    VioOptions o4;
+    o4.filter.update_iterations = iterations;
+    auto e4 = VioEngine::create(o4, CameraCalibration{});
+    ASSERT_FALSE(e4.has_value()) << iterations;
+    EXPECT_NE(e4.error().message.find("update_iterations"), std::string::npos);
+  }
 }
 
 TEST(VioEngine, ResetCountsUpAndForgetsTheState) {

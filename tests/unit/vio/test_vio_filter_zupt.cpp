@@ -347,20 +347,29 @@ TEST(Zupt, ACreepTakenForRestLeavesNoOverconfidentVelocity) {
   EXPECT_GT(with.zupts_while_creeping, 80);  // the creep was taken for rest (4 s and more)
   EXPECT_EQ(with.released_spells, 1);
   EXPECT_LT(with.max_sigmas_after, 6.0);
-  // Control: keeping those clones, and updating on their unresolved baselines as if resolved.
+  // Control: keeping those clones, and updating once on their unresolved baselines as if
+  // resolved.
   VioOptions keep;
   keep.filter.zupt_release_clones = false;
   keep.filter.unresolved_baseline_sigmas = 0.0;
+  keep.filter.update_iterations = 1;
   const CreepOutcome without = creep(keep);
   EXPECT_GT(without.zupts_while_creeping, 80);
   EXPECT_EQ(without.released_spells, 0);
   EXPECT_GT(without.max_sigmas_after, 20.0);
-  // The clones kept, the unresolved-baseline rule alone also stops the pinning (5.8 here).
-  VioOptions rule_only;
-  rule_only.filter.zupt_release_clones = false;
+  // The clones kept, each of the other two guards alone also stops the pinning: the
+  // unresolved-baseline rule (5.8 sigmas here), and the iterated update, whose later passes
+  // re-triangulate on the baselines the first pass found (3.4).
+  VioOptions rule_only = keep;
+  rule_only.filter.unresolved_baseline_sigmas = MsckfOptions{}.unresolved_baseline_sigmas;
   const CreepOutcome rule = creep(rule_only);
   EXPECT_EQ(rule.released_spells, 0);
   EXPECT_LT(rule.max_sigmas_after, 7.0);
+  VioOptions iterated_only = keep;
+  iterated_only.filter.update_iterations = MsckfOptions{}.update_iterations;
+  const CreepOutcome iterated = creep(iterated_only);
+  EXPECT_EQ(iterated.released_spells, 0);
+  EXPECT_LT(iterated.max_sigmas_after, 7.0);
   // A brisk start (the frame-mean accelerometer gate ends the spell within a frame or two)
   // leaves the image where the spell began: its clones are kept.
   const CreepOutcome brisk = creep(VioOptions{}, 0.5, 4.0);
