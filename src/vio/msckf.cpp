@@ -492,6 +492,23 @@ bool MsckfFilter::plane_usable() const {
 
 namespace {
 
+// Kalman gain of measurement Jacobian H against covariance P, isotropic noise variance.
+MatX kalman_gain(const MatX& P, const MatX& H, double noise_var) {
+  const MatX HP = H * P;
+  MatX S = HP * H.transpose();
+  S.diagonal().array() += noise_var;
+  return S.ldlt().solve(HP).transpose();
+}
+
+// P after the update with gain K; the Joseph form keeps P symmetric positive semi-definite
+// under round-off.
+void joseph_update(MatX& P, const MatX& K, const MatX& H, double noise_var) {
+  const auto n = P.rows();
+  const MatX IKH = MatX::Identity(n, n) - K * H;
+  const MatX P_new = IKH * P * IKH.transpose() + noise_var * K * K.transpose();
+  P = 0.5 * (P_new + P_new.transpose());
+}
+
 // QR compression: the same information in at most H.cols() rows (the noise stays isotropic).
 void compress_rows(MatX& H, VecX& r) {
   const auto n = H.cols();
@@ -589,10 +606,7 @@ void MsckfFilter::update_with_tracks(std::vector<Track>& tracks) {
     const std::deque<Clone> clones0 = clones_;
     VecX delta = VecX::Zero(n);
     for (int it = 0;; ++it) {
-      const MatX HP = H * P_;
-      MatX S = HP * H.transpose();
-      S.diagonal().array() += var;
-      const MatX K = S.ldlt().solve(HP).transpose();
+      const MatX K = kalman_gain(P_, H, var);
       VecX rhs = r;
       rhs.noalias() += H * delta;
       const VecX dx = K * rhs;
@@ -603,13 +617,12 @@ void MsckfFilter::update_with_tracks(std::vector<Track>& tracks) {
       delta = dx;
       MatX H_next;
       VecX r_next;
-      if (!converged && it + 1 < options_.update_iterations)
+      if (!converged && it + 1 < options_.update_iterations) {
         stack_tracks(used, on_plane, H_next, r_next);
+      }
       if (H_next.rows() == 0) {
         // Last iteration (or nothing triangulates at the new estimate): P from this K and H.
-        const MatX IKH = MatX::Identity(n, n) - K * H;
-        const MatX P_new = IKH * P_ * IKH.transpose() + var * K * K.transpose();
-        P_ = 0.5 * (P_new + P_new.transpose());
+        joseph_update(P_, K, H, var);
         break;
       }
       H = std::move(H_next);
@@ -778,16 +791,9 @@ bool MsckfFilter::range_update(const RangeReading& reading) {
 }
 
 void MsckfFilter::ekf_update(const MatX& H, const VecX& r, double noise_var) {
-  const auto n = P_.rows();
-  const MatX HP = H * P_;
-  MatX S = HP * H.transpose();
-  S.diagonal().array() += noise_var;
-  const MatX K = S.ldlt().solve(HP).transpose();
+  const MatX K = kalman_gain(P_, H, noise_var);
   const VecX dx = K * r;
-  // Joseph form keeps P symmetric positive semi-definite under round-off.
-  MatX IKH = MatX::Identity(n, n) - K * H;
-  MatX P_new = IKH * P_ * IKH.transpose() + noise_var * K * K.transpose();
-  P_ = 0.5 * (P_new + P_new.transpose());
+  joseph_update(P_, K, H, noise_var);
   inject(dx);
 }
 
