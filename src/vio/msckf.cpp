@@ -521,22 +521,12 @@ void compress_rows(MatX& H, VecX& r) {
   r = r_head;
 }
 
-}  // namespace
-
-void MsckfFilter::stack_tracks(const std::vector<const Track*>& tracks, bool use_plane, MatX& H,
-                               VecX& r) const {
-  std::vector<MatX> Hs;
-  std::vector<VecX> rs;
+// Stacks per-track residuals and Jacobians into one system, QR-compressed.
+void stack_rows(const std::vector<MatX>& Hs, const std::vector<VecX>& rs, Eigen::Index cols,
+                MatX& H, VecX& r) {
   Eigen::Index total_rows = 0;
-  for (const Track* t : tracks) {
-    MatX Ht;
-    VecX rt;
-    if (!feature_jacobian(*t, use_plane, Ht, rt)) continue;
-    total_rows += Ht.rows();
-    Hs.push_back(std::move(Ht));
-    rs.push_back(std::move(rt));
-  }
-  H.resize(total_rows, P_.rows());
+  for (const MatX& Ht : Hs) total_rows += Ht.rows();
+  H.resize(total_rows, cols);
   r.resize(total_rows);
   Eigen::Index row = 0;
   for (size_t i = 0; i < Hs.size(); ++i) {
@@ -545,6 +535,22 @@ void MsckfFilter::stack_tracks(const std::vector<const Track*>& tracks, bool use
     row += Hs[i].rows();
   }
   compress_rows(H, r);
+}
+
+}  // namespace
+
+void MsckfFilter::stack_tracks(const std::vector<const Track*>& tracks, bool use_plane, MatX& H,
+                               VecX& r) const {
+  std::vector<MatX> Hs;
+  std::vector<VecX> rs;
+  for (const Track* t : tracks) {
+    MatX Ht;
+    VecX rt;
+    if (!feature_jacobian(*t, use_plane, Ht, rt)) continue;
+    Hs.push_back(std::move(Ht));
+    rs.push_back(std::move(rt));
+  }
+  stack_rows(Hs, rs, P_.rows(), H, r);
 }
 
 void MsckfFilter::update_with_tracks(std::vector<Track>& tracks) {
@@ -561,6 +567,8 @@ void MsckfFilter::update_with_tracks(std::vector<Track>& tracks) {
   const double sigma = options_.pixel_noise_px / options_.focal_px;
   const double var = sigma * sigma;
   std::vector<const Track*> used;
+  std::vector<MatX> Hs;  // the gate's linearisation of the used tracks: the first pass's
+  std::vector<VecX> rs;
   double ratio_sum = 0.0;
   int candidates = 0;
   // Over a known floor only floor-consistent tracks are used: a free triangulation would take
@@ -585,6 +593,8 @@ void MsckfFilter::update_with_tracks(std::vector<Track>& tracks) {
     }
     if (on_plane) ++stats_.plane_features;
     used.push_back(&t);
+    Hs.push_back(std::move(H));
+    rs.push_back(std::move(r));
   }
   stats_.features_rejected_total += stats_.features_rejected;
   if (candidates > 0) {
@@ -595,7 +605,7 @@ void MsckfFilter::update_with_tracks(std::vector<Track>& tracks) {
   if (used.empty()) return;
   MatX H;
   VecX r;
-  stack_tracks(used, on_plane, H, r);
+  stack_rows(Hs, rs, P_.rows(), H, r);
   if (options_.update_iterations <= 1) {
     ekf_update(H, r, var);
   } else {
