@@ -80,6 +80,7 @@ struct BenchOptions {
   int clone_every{0};          // engine clone spacing override, 0 = engine default
   double pixel_noise_px{0.0};  // engine feature sigma override [px], 0 = engine default
   double zupt_quantile{-1.0};  // engine ZUPT image-test quantile override, < 0 = engine default
+  double zupt_sigma{-1.0};     // engine ZUPT velocity sigma [m/s], < 0 = engine default
   int zupt_span{0};            // engine ZUPT image-test span override [frames], 0 = default
   double still_bg_sigma{0.0};  // engine gyro-bias std after a still init override, 0 = default
   double init_window_s{0.0};   // engine init IMU window override [s], 0 = default
@@ -451,6 +452,7 @@ RunResult run_one(const BenchOptions& bo, const Sequence& seq, uint64_t seed) {
   if (bo.clone_every > 0) vio_options.filter.clone_every_frames = bo.clone_every;
   if (bo.pixel_noise_px > 0.0) vio_options.filter.pixel_noise_px = bo.pixel_noise_px;
   if (bo.zupt_quantile >= 0.0) vio_options.filter.zupt_span_quantile = bo.zupt_quantile;
+  if (bo.zupt_sigma > 0.0) vio_options.filter.zupt_velocity_sigma_m_s = bo.zupt_sigma;
   if (bo.zupt_span > 0) vio_options.filter.zupt_span_frames = bo.zupt_span;
   if (bo.init_window_s > 0.0) vio_options.filter.init_window_s = bo.init_window_s;
   if (bo.bias_rot >= 0.0) vio_options.filter.zupt_bias_rotation_sigmas = bo.bias_rot;
@@ -791,6 +793,8 @@ int main(int argc, char** argv) {
   app.add_option("--max-clones", bo.max_clones, "override the engine's window (0 = default)");
   app.add_option("--pixel-noise", bo.pixel_noise_px,
                  "override the engine's feature sigma [px] (0 = default)");
+  app.add_option("--zupt-sigma", bo.zupt_sigma,
+                 "engine's zero-velocity update sigma [m/s] (< 0 = default)");
   app.add_option("--zupt-quantile", bo.zupt_quantile,
                  "override the engine's ZUPT image-test quantile (< 0 = default)");
   app.add_option(
