@@ -756,7 +756,9 @@ int main(int argc, char** argv) {
   app.add_option("--affine-eps", bo.affine_eps, "its convergence step [px] (< 0 = default)");
   app.add_option(
       "--unresolved-baseline-sigmas", bo.unresolved,
-      "engine: tracks on a baseline below this many sigmas inform rotation only (0 off)");
+      "engine: tracks on a baseline below this many sigmas claim less (noise grown; 0 off)");
+  app.add_option("--unresolved-baseline-cap", bo.unresolved_cap,
+                 "engine: that rule's noise cap in pixel sigmas (< 0 = default)");
   app.add_option("--fej", bo.fej, "first-estimate Jacobians 1|0 (default: the engine's)");
   app.add_option("--update-iterations", bo.update_iterations,
                  "feature-update iterations (iterated EKF; 0 = the engine's default)");
