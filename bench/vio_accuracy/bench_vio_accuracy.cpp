@@ -81,9 +81,11 @@ struct BenchOptions {
   double pixel_noise_px{0.0};  // engine feature sigma override [px], 0 = engine default
   double zupt_quantile{-1.0};  // engine ZUPT image-test quantile override, < 0 = engine default
   double zupt_sigma{-1.0};     // engine ZUPT velocity sigma [m/s], < 0 = engine default
-  int zupt_span{0};            // engine ZUPT image-test span override [frames], 0 = default
-  double still_bg_sigma{0.0};  // engine gyro-bias std after a still init override, 0 = default
-  double init_window_s{0.0};   // engine init IMU window override [s], 0 = default
+  double engine_accel_walk{-1.0};  // engine's accel bias walk [m/s^3/sqrt(Hz)], < 0 = default
+  double engine_ba_sigma{-1.0};    // engine's initial accel bias std [m/s^2], < 0 = default
+  int zupt_span{0};                // engine ZUPT image-test span override [frames], 0 = default
+  double still_bg_sigma{0.0};      // engine gyro-bias std after a still init override, 0 = default
+  double init_window_s{0.0};       // engine init IMU window override [s], 0 = default
   double bias_rot{-1.0};  // engine ZUPT bias-rotation allowance [sigmas] override, < 0 = default
   double zupt_max_gyro{0.0};  // engine ZUPT gyro gate override [rad/s], 0 = default
   int rate_update{-1};        // engine still-image gyro-bias update on (1) / off (0), < 0 = default
@@ -453,6 +455,8 @@ RunResult run_one(const BenchOptions& bo, const Sequence& seq, uint64_t seed) {
   if (bo.pixel_noise_px > 0.0) vio_options.filter.pixel_noise_px = bo.pixel_noise_px;
   if (bo.zupt_quantile >= 0.0) vio_options.filter.zupt_span_quantile = bo.zupt_quantile;
   if (bo.zupt_sigma > 0.0) vio_options.filter.zupt_velocity_sigma_m_s = bo.zupt_sigma;
+  if (bo.engine_accel_walk >= 0.0) vio_options.filter.accel_random_walk = bo.engine_accel_walk;
+  if (bo.engine_ba_sigma >= 0.0) vio_options.filter.init_accel_bias_sigma_m_s2 = bo.engine_ba_sigma;
   if (bo.zupt_span > 0) vio_options.filter.zupt_span_frames = bo.zupt_span;
   if (bo.init_window_s > 0.0) vio_options.filter.init_window_s = bo.init_window_s;
   if (bo.bias_rot >= 0.0) vio_options.filter.zupt_bias_rotation_sigmas = bo.bias_rot;
@@ -497,9 +501,11 @@ RunResult run_one(const BenchOptions& bo, const Sequence& seq, uint64_t seed) {
     trace.open(path);
     trace << "t_s,px,py,pz,vx,vy,vz,ex,ey,ez,evx,evy,evz,feat,used,rej,upd,zupt,"
              "chi2,starved,state,resets,bgx,bgy,bgz,bax,bay,baz,tbgx,tbgy,tbgz,tbax,tbay,tbaz,"
-             "still,zref,svx,svy,svz,sbax,sbay,sbaz,syaw\n";
+             "still,zref,svx,svy,svz,sbax,sbay,sbaz,syaw,tiltx,tilty,yawerr,dvux,dvuy,dvuz,aerrx,"
+             "aerry,aerrz\n";
   }
   vn::sim::ImuTruthSample last_truth_imu;
+  int last_updates = 0;  // the trace's feature-update count at the last frame
   // The engine (and the baseline) may join late: everything before is drained unseen.
   const int64_t join_ns = sim->start_ns() + vn::s_to_ns(bo.start_at_s);
   const auto truth0 = sim->truth_at(join_ns);
@@ -559,11 +565,25 @@ RunResult run_one(const BenchOptions& bo, const Sequence& seq, uint64_t seed) {
       // Filter sigmas (velocity, accel bias, yaw): is the error within what the filter admits?
       const auto& P = engine->filter().covariance();
       auto sigma = [&](int i) { return P.rows() > i ? std::sqrt(std::max(P(i, i), 0.0)) : 0.0; };
+      // World-frame attitude error (x, y: tilt; z: yaw) and this frame's feature-update dv.
+      const Eigen::AngleAxisd aa(
+          out ? Mat3(out->T_world_body.rotation() * tr.T_world_body.rotation().transpose())
+              : Mat3::Identity());
+      const Vec3 dth = aa.angle() * aa.axis();
+      const Vec3 dvu = st.feature_updates != last_updates ? st.last_update_dv_m_s : Vec3::Zero();
+      last_updates = st.feature_updates;
+      // World acceleration error the engine's attitude and accel bias make of the last sample.
+      const Vec3 f_meas = last_truth_imu.sample.accel_m_s2;
+      const Vec3 aerr =
+          out ? Vec3(out->T_world_body.rotation() * (f_meas - ba) -
+                     tr.T_world_body.rotation() * (f_meas - last_truth_imu.accel_bias_m_s2))
+              : Vec3::Zero();
       char line[1024];
       std::snprintf(line, sizeof line,
                     "%.3f,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%d,%d,"
                     "%d,%d,%d,%.3f,%d,%d,%d,%.5f,%.5f,%.5f,%.4f,%.4f,%.4f,%.5f,%.5f,%.5f,%.4f,%.4f,"
-                    "%.4f,%d,%d,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%.5f\n",
+                    "%.4f,%d,%d,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%.5f,%.6f,%.6f,%.6f,%.5f,%.5f,%.5f,%."
+                    "5f,%.5f,%.5f\n",
                     vn::ns_to_s(t_imu - sim->start_ns()), p.x(), p.y(), p.z(), tr.v_world_m_s.x(),
                     tr.v_world_m_s.y(), tr.v_world_m_s.z(), ep.x(), ep.y(), ep.z(), ev.x(), ev.y(),
                     ev.z(), out ? out->feature_count : 0, st.features_used, st.features_rejected,
@@ -576,7 +596,8 @@ RunResult run_one(const BenchOptions& bo, const Sequence& seq, uint64_t seed) {
                     out && out->image_still ? 1 : 0, static_cast<int>(st.zupt_refused),
                     sigma(vn::vio::kVel), sigma(vn::vio::kVel + 1), sigma(vn::vio::kVel + 2),
                     sigma(vn::vio::kBa), sigma(vn::vio::kBa + 1), sigma(vn::vio::kBa + 2),
-                    sigma(vn::vio::kTheta + 2));
+                    sigma(vn::vio::kTheta + 2), dth.x(), dth.y(), dth.z(), dvu.x(), dvu.y(),
+                    dvu.z(), aerr.x(), aerr.y(), aerr.z());
       trace << line;
     }
     if (!out) continue;
@@ -795,6 +816,10 @@ int main(int argc, char** argv) {
   app.add_option("--max-clones", bo.max_clones, "override the engine's window (0 = default)");
   app.add_option("--pixel-noise", bo.pixel_noise_px,
                  "override the engine's feature sigma [px] (0 = default)");
+  app.add_option("--engine-accel-walk", bo.engine_accel_walk,
+                 "engine's accel bias random walk [m/s^3/sqrt(Hz)] (diagnosis; < 0 = default)");
+  app.add_option("--engine-ba-sigma", bo.engine_ba_sigma,
+                 "engine's initial accel bias std [m/s^2] (diagnosis; < 0 = default)");
   app.add_option("--zupt-sigma", bo.zupt_sigma,
                  "engine's zero-velocity update sigma [m/s] (< 0 = default)");
   app.add_option("--zupt-quantile", bo.zupt_quantile,

@@ -603,6 +603,7 @@ void MsckfFilter::update_with_tracks(std::vector<Track>& tracks) {
         stats_.last_chi2_ratio > options_.diverge_chi2_ratio ? high_chi2_frames_ + 1 : 0;
   }
   if (used.empty()) return;
+  const Vec3 v_before = state_.v_world_m_s;
   MatX H;
   VecX r;
   stack_rows(Hs, rs, P_.rows(), H, r);
@@ -640,6 +641,7 @@ void MsckfFilter::update_with_tracks(std::vector<Track>& tracks) {
     }
   }
   stats_.features_used = static_cast<int>(used.size());
+  stats_.last_update_dv_m_s = state_.v_world_m_s - v_before;
   ++stats_.feature_updates;
 }
 

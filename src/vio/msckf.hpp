@@ -206,6 +206,7 @@ struct FilterStats {
   int plane_features{0};           ///< features of the last update constrained to the floor
   int range_rejected{0};           ///< rangefinder readings failing the gate since init
   double last_chi2_ratio{0.0};     ///< mean chi2/dof of the last feature update
+  Vec3 last_update_dv_m_s{Vec3::Zero()};         ///< world velocity change made by the last one
   ZuptRefusal zupt_refused{ZuptRefusal::kNone};  ///< why the last ZUPT test failed
 };
 

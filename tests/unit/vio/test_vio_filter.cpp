@@ -345,6 +345,10 @@ TEST(Update, SyntheticSceneCorrectsVelocityWithPlausibleNees) {
   const Vec3 v_err = after.v_world_m_s - scene.velocity(t_last);
   EXPECT_LT(v_err.norm(), 0.1 * v_err_before)
       << "before " << before.v_world_m_s.transpose() << " after " << after.v_world_m_s.transpose();
+  // The diagnostic dv is the update's own velocity change (no propagation ran in between).
+  EXPECT_LT((filter.stats().last_update_dv_m_s - (after.v_world_m_s - before.v_world_m_s)).norm(),
+            1e-12);
+  EXPECT_GT(filter.stats().last_update_dv_m_s.norm(), 0.5 * v_err_before);
   const double pos_err_after = (filter.clones().back().p_world_m - scene.position(t_last)).norm();
   EXPECT_LT(pos_err_after, 0.2 * pos_err_before);
   // NEES of the velocity: well inside a 3-dof chi-square at 99.9 % (16.3).
