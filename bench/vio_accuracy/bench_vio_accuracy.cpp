@@ -30,6 +30,7 @@
 #include <array>
 #include <cmath>
 #include <cstdio>
+#include <exception>
 #include <filesystem>
 #include <fstream>
 #include <functional>
@@ -651,7 +652,7 @@ RunResult run_one(const BenchOptions& bo, const Sequence& seq, uint64_t seed) {
 
 void run_benchmark(benchmark::State& state, const BenchOptions& bo, const Sequence& seq,
                    uint64_t seed) {
-  for (auto _ : state) {
+  for (auto _ : state) {  // NOLINT(clang-analyzer-deadcode.DeadStores): Google Benchmark's loop
     RunResult r = run_one(bo, seq, seed);
     if (!r.error.empty() && r.outputs == 0) {
       state.SkipWithError(r.error.c_str());
@@ -749,9 +750,7 @@ void print_tables(const BenchOptions& bo, const std::vector<Sequence>& suite) {
   std::printf("all targets: %s\n", all_ok ? "met" : "NOT met");
 }
 
-}  // namespace
-
-int main(int argc, char** argv) {
+int run_suite(int argc, char** argv) {
   BenchOptions bo;
   CLI::App app{"VIO accuracy suite on simulated sequences (issue 11)"};
   app.allow_extras();  // --benchmark_* go to Google Benchmark
@@ -904,4 +903,18 @@ int main(int argc, char** argv) {
   print_tables(bo, suite);
   benchmark::Shutdown();
   return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  // A failed allocation or an option type CLI11 cannot convert: a message, not a terminate().
+  try {
+    return run_suite(argc, argv);
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "bench_vio_accuracy: %s\n", e.what());
+  } catch (...) {
+    std::fprintf(stderr, "bench_vio_accuracy: unknown exception\n");
+  }
+  return 1;
 }

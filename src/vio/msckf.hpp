@@ -16,7 +16,8 @@
 namespace vn::vio {
 
 /// Filter tuning; defaults suit a consumer MEMS IMU and a 640x480 camera.
-struct MsckfOptions {
+// Fields stay grouped by topic: one instance per engine, its padding is no cost.
+struct MsckfOptions {                  // NOLINT(clang-analyzer-optin.performance.Padding)
   double gyro_noise_density{1.7e-4};   ///< [rad/s/sqrt(Hz)] white gyro noise
   double accel_noise_density{2.0e-3};  ///< [m/s^2/sqrt(Hz)] white accel noise
   double gyro_random_walk{2.0e-5};     ///< [rad/s^2/sqrt(Hz)] gyro bias drift

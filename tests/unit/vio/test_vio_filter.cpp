@@ -88,7 +88,7 @@ TEST(ImuPropagation, FilterFollowsClosedFormRotationAndWorldAcceleration) {
     const double t = k * 0.005;
     const Mat3 R = exp_so3(omega_body * t);
     ImuSample sample;
-    sample.t_sample_ns = kStart + k * 5'000'000;
+    sample.t_sample_ns = kStart + static_cast<int64_t>(k) * 5'000'000;
     sample.gyro_rad_s = omega_body + bg;
     sample.accel_m_s2 = R.transpose() * (a_world + Vec3(0, 0, kG)) + ba;
     imu.push_back(sample);
@@ -572,8 +572,9 @@ struct StillRig {
     f.t_cam_ns = t_ns;
     for (int i = 0; i < n_features; ++i) {
       FeatureObservation o;
-      o.id = static_cast<uint64_t>(i + 1);
-      o.xy_norm = Vec2(-0.5 + 0.1 * (i % 10), -0.4 + 0.1 * (i / 10));
+      o.id = static_cast<uint64_t>(i) + 1;
+      const int row = i / 10;  // ten features per row
+      o.xy_norm = Vec2(-0.5 + 0.1 * (i % 10), -0.4 + 0.1 * row);
       o.px = Vec2(320 + 400 * o.xy_norm.x(), 240 + 400 * o.xy_norm.y());
       f.features.push_back(o);
     }
