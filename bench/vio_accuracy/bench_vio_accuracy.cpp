@@ -506,7 +506,6 @@ RunResult run_one(const BenchOptions& bo, const Sequence& seq, uint64_t seed) {
              "aerry,aerrz\n";
   }
   vn::sim::ImuTruthSample last_truth_imu;
-  int last_updates = 0;  // the trace's feature-update count at the last frame
   // The engine (and the baseline) may join late: everything before is drained unseen.
   const int64_t join_ns = sim->start_ns() + vn::s_to_ns(bo.start_at_s);
   const auto truth0 = sim->truth_at(join_ns);
@@ -566,13 +565,12 @@ RunResult run_one(const BenchOptions& bo, const Sequence& seq, uint64_t seed) {
       // Filter sigmas (velocity, accel bias, yaw): is the error within what the filter admits?
       const auto& P = engine->filter().covariance();
       auto sigma = [&](int i) { return P.rows() > i ? std::sqrt(std::max(P(i, i), 0.0)) : 0.0; };
-      // World-frame attitude error (x, y: tilt; z: yaw) and this frame's feature-update dv.
-      const Eigen::AngleAxisd aa(
-          out ? Mat3(out->T_world_body.rotation() * tr.T_world_body.rotation().transpose())
-              : Mat3::Identity());
-      const Vec3 dth = aa.angle() * aa.axis();
-      const Vec3 dvu = st.feature_updates != last_updates ? st.last_update_dv_m_s : Vec3::Zero();
-      last_updates = st.feature_updates;
+      // World-frame attitude error (x, y: tilt; z: yaw) and this frame's feature-update dv
+      // (features_used is reset every frame and set only when an update ran).
+      const Vec3 dth =
+          out ? vn::log_so3(out->T_world_body.rotation() * tr.T_world_body.rotation().transpose())
+              : Vec3::Zero();
+      const Vec3 dvu = st.features_used > 0 ? st.last_update_dv_m_s : Vec3::Zero();
       // World acceleration error the engine's attitude and accel bias make of the last sample.
       const Vec3 f_meas = last_truth_imu.sample.accel_m_s2;
       const Vec3 aerr =
@@ -583,8 +581,8 @@ RunResult run_one(const BenchOptions& bo, const Sequence& seq, uint64_t seed) {
       std::snprintf(line, sizeof line,
                     "%.3f,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%d,%d,"
                     "%d,%d,%d,%.3f,%d,%d,%d,%.5f,%.5f,%.5f,%.4f,%.4f,%.4f,%.5f,%.5f,%.5f,%.4f,%.4f,"
-                    "%.4f,%d,%d,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%.5f,%.6f,%.6f,%.6f,%.5f,%.5f,%.5f,%."
-                    "5f,%.5f,%.5f\n",
+                    "%.4f,%d,%d,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%.5f,"
+                    "%.6f,%.6f,%.6f,%.5f,%.5f,%.5f,%.5f,%.5f,%.5f\n",
                     vn::ns_to_s(t_imu - sim->start_ns()), p.x(), p.y(), p.z(), tr.v_world_m_s.x(),
                     tr.v_world_m_s.y(), tr.v_world_m_s.z(), ep.x(), ep.y(), ep.z(), ev.x(), ev.y(),
                     ev.z(), out ? out->feature_count : 0, st.features_used, st.features_rejected,
