@@ -84,6 +84,9 @@ struct Rig {
     EXPECT_TRUE(w) << w.error().message;
     world = std::move(*w);
     const auto& so = world->sim_options();
+    // The engine's spawn inherits these; set before this Rig's service starts any thread (the
+    // previous Rig's are joined).
+    // NOLINTBEGIN(concurrency-mt-unsafe)
     ::setenv("VN_TRUTH_MODE", o.engine_mode.c_str(), 1);
     ::setenv("VN_TRUTH_N", std::to_string(o.engine_n).c_str(), 1);
     ::setenv("VN_TRUTH_TRAJECTORY", so.trajectory.c_str(), 1);
@@ -94,6 +97,7 @@ struct Rig {
     ::setenv("VN_TRUTH_IMU_HZ", fmt::format("{}", so.imu_rate_hz).c_str(), 1);
     ::setenv("VN_TRUTH_SEED", std::to_string(so.seed).c_str(), 1);
     ::setenv("VN_TRUTH_START_NS", std::to_string(so.start_ns).c_str(), 1);
+    // NOLINTEND(concurrency-mt-unsafe)
 
     if (o.camchain) {
       calibration::Camchain chain;
@@ -510,10 +514,14 @@ TEST(ServiceVio, HybridVioOnForwardFlowOnDownwardAndFlowSurvivesVioCrash) {
   auto started = r.service->start();
   ASSERT_TRUE(started) << started.error().message;
   ASSERT_TRUE(wait_for([&] { return r.odometry().size() >= 10; }, 20s));
-  // Wait until the engine crashed and restarted (reset counter 1 on the wire).
+  // The crash under test is the one after these poses: count from the first engine's reset
+  // counter on the wire, whatever an earlier failed spawn may have made it.
+  const uint8_t reset0 = r.odometry().front().m.reset_counter;
+  EXPECT_EQ(reset0, 0) << "the first engine did not come up at its first spawn";
+  // Wait until the engine crashed and restarted (reset counter reset0 + 1 on the wire).
   auto restarted = [&] {
     for (const auto& o : r.odometry()) {
-      if (o.m.reset_counter >= 1) return true;
+      if (o.m.reset_counter > reset0) return true;
     }
     return false;
   };
@@ -531,9 +539,11 @@ TEST(ServiceVio, HybridVioOnForwardFlowOnDownwardAndFlowSurvivesVioCrash) {
   check_ages(odo);
   int64_t last_before = -1, first_after = -1;
   for (const auto& o : odo) {
-    if (o.m.reset_counter == 0) last_before = o.t_rx_ns;
-    if (o.m.reset_counter >= 1 && first_after < 0) first_after = o.t_rx_ns;
+    if (o.m.reset_counter == reset0) last_before = o.t_rx_ns;
+    if (o.m.reset_counter > reset0 && first_after < 0) first_after = o.t_rx_ns;
   }
+  ASSERT_GT(last_before, 0) << "no pose of the crashing engine reached the FC";
+  ASSERT_GT(first_after, last_before) << "no pose of the restarted engine reached the FC";
   // Flow kept flowing on its own component, with non-zero quality, through the VIO gap.
   int flow_in_gap = 0;
   int good_quality = 0;

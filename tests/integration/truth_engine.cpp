@@ -10,6 +10,8 @@
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
+#include <future>
+#include <optional>
 #include <random>
 #include <string>
 #include <thread>
@@ -26,12 +28,14 @@ int64_t now_us() {
 }
 
 std::string env_or(const char* name, const char* fallback) {
-  const char* v = std::getenv(name);
+  const char* v =
+      std::getenv(name);  // NOLINT(concurrency-mt-unsafe): all read before the build thread
   return v != nullptr ? v : fallback;
 }
 
 double env_d(const char* name, double fallback) {
-  const char* v = std::getenv(name);
+  const char* v =
+      std::getenv(name);  // NOLINT(concurrency-mt-unsafe): all read before the build thread
   return v != nullptr ? std::strtod(v, nullptr) : fallback;
 }
 
@@ -70,17 +74,18 @@ int main(int argc, char** argv) {
   so.camera.fx = so.camera.fy = 40.0;
   so.camera.cx = 31.5;
   so.camera.cy = 23.5;
+  so.texture.detail_weight = 0.0;  // the truth never looks at the texture: skip its fine layer
   const double noise_m = env_d("VN_TRUTH_NOISE_M", 0.002);
-  auto sim = vn::sim::Simulator::create(so);
-  if (!sim) {
-    std::fprintf(stderr, "truth engine: %s\n", sim.error().message.c_str());
-    return 2;
-  }
+  // The hello goes first and the simulator (its procedural ground texture: seconds under TSan on
+  // a loaded machine) is built beside the IPC loop, so a slow build never misses the service's
+  // 5 s handshake timeout: frames that come before it is ready get no pose.
   auto client = vn::shim::EngineClient::connect(*args, "truth-engine");
   if (!client) {
     std::fprintf(stderr, "truth engine: %s\n", client.error().message.c_str());
     return 2;
   }
+  auto sim_build = std::async(std::launch::async, [so] { return vn::sim::Simulator::create(so); });
+  std::optional<vn::sim::Simulator> sim;
   if (mode == "hang" && n_frames <= 0) sleep_forever();
   if (mode == "flood") {
     vn::shim::Pose p;
@@ -109,6 +114,15 @@ int main(int argc, char** argv) {
     }
     if (!*m) continue;
     if (auto* f = std::get_if<vn::shim::FrameReady>(&**m)) {
+      if (!sim) {
+        if (sim_build.wait_for(std::chrono::seconds(0)) != std::future_status::ready) continue;
+        auto built = sim_build.get();
+        if (!built) {
+          std::fprintf(stderr, "truth engine: %s\n", built.error().message.c_str());
+          return 2;
+        }
+        sim.emplace(std::move(*built));
+      }
       if (!client->read_frame(*f, px)) continue;  // slot reused: a newer frame is coming
       // The frame shows the world at IMU time t_cam + shift (shift 0 in these tests).
       const auto t = sim->truth_at(f->ts_us * 1000);
