@@ -1,10 +1,12 @@
 // The VIO modes through the real Service on the simulator (issue 10 item 5): the test engine
 // (tests/integration/truth_engine.cpp, built on the SDK, answering frames with the simulator's
-// truth — there is no real VIO engine yet, that is issue 11) is installed as vision-nav-vio in a
-// temp install's vendor/ dir and told to behave or misbehave. What the simulated FC received over
-// real UDP is checked: ODOMETRY in FRD matching the truth, never older than 200 ms, restarts
-// within the stated times (2 s silence, ≤ 1 spawn per 5 s), heartbeats and snapshot saying so.
-// Waits are bounded hang guards; the time bounds asserted are the design's, with slack.
+// truth, so what reaches the FC can be checked against known poses; the real engine,
+// apps/vision-nav-vio, is tested in tests/unit/vio and bench/vio_accuracy) is installed as
+// vision-nav-vio in a temp install's vendor/ dir and told to behave or misbehave. What the
+// simulated FC received over real UDP is checked: ODOMETRY in FRD matching the truth, never older
+// than 200 ms, restarts within the stated times (2 s silence, ≤ 1 spawn per 5 s), heartbeats and
+// snapshot saying so. Waits are bounded hang guards; the time bounds asserted are the design's,
+// with slack.
 
 #include <gtest/gtest.h>
 #include <stdlib.h>

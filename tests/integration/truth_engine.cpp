@@ -1,5 +1,6 @@
 // A test VIO engine built on the SDK that answers every frame with the simulator's ground truth
-// (plus a little deterministic noise) instead of estimating anything: the real engine is issue 11.
+// (plus a little deterministic noise) instead of estimating anything (the real engine is
+// apps/vision-nav-vio), so the service tests know exactly which pose should reach the FC.
 // It rebuilds the service's simulator from the same options (VN_TRUTH_* environment), so its
 // truth is the world the service's camera renders. VN_TRUTH_MODE makes it misbehave:
 //   good | crash (exit after VN_TRUTH_N frames) | hang (total silence after VN_TRUTH_N frames)
