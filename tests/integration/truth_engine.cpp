@@ -29,14 +29,14 @@ int64_t now_us() {
 }
 
 std::string env_or(const char* name, const char* fallback) {
-  const char* v =
-      std::getenv(name);  // NOLINT(concurrency-mt-unsafe): all read before the build thread
+  // NOLINTNEXTLINE(concurrency-mt-unsafe): all are read before the simulator's build thread
+  const char* v = std::getenv(name);
   return v != nullptr ? v : fallback;
 }
 
 double env_d(const char* name, double fallback) {
-  const char* v =
-      std::getenv(name);  // NOLINT(concurrency-mt-unsafe): all read before the build thread
+  // NOLINTNEXTLINE(concurrency-mt-unsafe): all are read before the simulator's build thread
+  const char* v = std::getenv(name);
   return v != nullptr ? std::strtod(v, nullptr) : fallback;
 }
 
