@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <array>
 #include <fstream>
+#include <limits>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <sstream>
@@ -70,6 +71,20 @@ Result<std::vector<std::string>> split_csv_line(const std::string& line) {
     out.push_back(cell);
   }
   return out;
+}
+
+// A bundle's "t_ns": a JSON integer that fits int64_t. nlohmann stores values above 2^63 as
+// unsigned, and reading those as int64_t would wrap them to a negative time.
+Result<int64_t> bundle_time_ns(const nlohmann::json& item, const std::string& where) {
+  const auto it = item.find("t_ns");
+  if (it == item.end() || !it->is_number_integer()) {
+    return fail(ErrorCode::kInvalidArgument, "{}: missing or not an integer", where);
+  }
+  if (it->is_number_unsigned() &&
+      it->get<uint64_t>() > static_cast<uint64_t>(std::numeric_limits<int64_t>::max())) {
+    return fail(ErrorCode::kOutOfRange, "{}: {} is out of range", where, it->dump());
+  }
+  return it->get<int64_t>();
 }
 
 }  // namespace
@@ -187,10 +202,8 @@ Result<CalibrationInput> parse_bundle_json(std::string_view text) {
     }
     for (size_t i = 0; i < j["frames"].size(); ++i) {
       const auto& f = j["frames"][i];
-      if (!f.contains("t_ns") || !f["t_ns"].is_number_integer()) {
-        return fail(ErrorCode::kInvalidArgument,
-                    "bundle.frames[{}].t_ns: missing or not an integer", i);
-      }
+      auto t_frame_ns = bundle_time_ns(f, fmt::format("bundle.frames[{}].t_ns", i));
+      if (!t_frame_ns) return tl::unexpected(t_frame_ns.error());
       if (!f.contains("png") || !f["png"].is_string()) {
         return fail(ErrorCode::kInvalidArgument, "bundle.frames[{}].png: missing or not a string",
                     i);
@@ -202,22 +215,20 @@ Result<CalibrationInput> parse_bundle_json(std::string_view text) {
       auto bytes = base64_decode(b64);
       if (!bytes)
         return fail(ErrorCode::kParse, "bundle.frames[{}].png: {}", i, bytes.error().message);
-      in.frames.push_back({f["t_ns"].get<int64_t>(), std::move(*bytes), cv::Mat()});
+      in.frames.push_back({*t_frame_ns, std::move(*bytes), cv::Mat()});
     }
     if (j.contains("imu")) {
       if (!j["imu"].is_array()) return fail(ErrorCode::kInvalidArgument, "bundle.imu: not a list");
       for (size_t i = 0; i < j["imu"].size(); ++i) {
         const auto& s = j["imu"][i];
-        if (!s.contains("t_ns") || !s["t_ns"].is_number_integer()) {
-          return fail(ErrorCode::kInvalidArgument, "bundle.imu[{}].t_ns: missing or not an integer",
-                      i);
-        }
+        auto t_imu_ns = bundle_time_ns(s, fmt::format("bundle.imu[{}].t_ns", i));
+        if (!t_imu_ns) return tl::unexpected(t_imu_ns.error());
         if (!s.contains("gyro") || !s["gyro"].is_array() || s["gyro"].size() != 3) {
           return fail(ErrorCode::kInvalidArgument, "bundle.imu[{}].gyro: must be [x, y, z] rad/s",
                       i);
         }
         ImuSample m;
-        m.t_sample_ns = s["t_ns"].get<int64_t>();
+        m.t_sample_ns = *t_imu_ns;
         m.gyro_rad_s = Vec3(s["gyro"][0].get<double>(), s["gyro"][1].get<double>(),
                             s["gyro"][2].get<double>());
         if (s.contains("accel") && s["accel"].is_array() && s["accel"].size() == 3) {

@@ -228,6 +228,26 @@ TEST(Runner, BadInputsGiveClearErrors) {
     ASSERT_FALSE(in);
     EXPECT_NE(in.error().message.find("frames[0].t_ns"), std::string::npos);
   }
+  // A time above 2^63 is held by nlohmann as unsigned; read as int64_t it would wrap to a
+  // negative stamp instead of being refused.
+  {
+    auto j = good;
+    j["frames"][0]["t_ns"] = uint64_t{9223372036854775808U};
+    auto in = parse_bundle_json(j.dump());
+    ASSERT_FALSE(in);
+    EXPECT_NE(in.error().message.find("bundle.frames[0].t_ns: 9223372036854775808 is out of range"),
+              std::string::npos)
+        << in.error().message;
+  }
+  {
+    auto j = good;
+    j["imu"][3]["t_ns"] = uint64_t{18446744073709551615U};
+    auto in = parse_bundle_json(j.dump());
+    ASSERT_FALSE(in);
+    EXPECT_NE(in.error().message.find("bundle.imu[3].t_ns: 18446744073709551615 is out of range"),
+              std::string::npos)
+        << in.error().message;
+  }
   {
     auto j = good;
     j["imu"][5]["gyro"] = {1.0, 2.0};
