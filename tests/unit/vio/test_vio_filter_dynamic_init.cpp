@@ -257,6 +257,11 @@ std::optional<VioEstimate> first_estimate_in_motion(bool solve, MotionRig& rig, 
   return std::nullopt;
 }
 
+// The estimate's velocity sigma, averaged over its three axes [m/s].
+double velocity_sigma_m_s(const VioEstimate& est) {
+  return std::sqrt(est.velocity_covariance.trace() / 3.0);
+}
+
 // A body moving at a constant velocity without turning: to its IMU, rest.
 MotionRig steady_rig(const Vec3& v_world) {
   MotionRig rig;
@@ -294,7 +299,7 @@ TEST(Initialization, ACruiseTheImuTakesForRestIsNotInitialisedAsStill) {
   // it comes after 10 refusals here, while the rig's points (3-8 m ahead) are still in view.
   const auto first = first_estimate_in_motion(true, rig, &t_s, /*expect_solved=*/false, 10);
   ASSERT_TRUE(first.has_value());
-  const double v_sigma = std::sqrt(first->velocity_covariance.trace() / 3.0);
+  const double v_sigma = velocity_sigma_m_s(*first);
   const double v_err = (first->v_world_m_s - rig.v(t_s)).norm();
   // Either it knows the speed or it knows it does not: never wrong by many of its sigmas.
   EXPECT_LT(v_err, 3.0 * v_sigma) << "v " << first->v_world_m_s.transpose() << " sigma " << v_sigma;
@@ -312,7 +317,7 @@ TEST(Initialization, ACruiseWithTooFewFeaturesToJudgeIsNotStartedWithARestsConfi
       first_estimate_in_motion(true, rig, &t_s, /*expect_solved=*/false, 10, 3.0, &unconfirmed);
   ASSERT_TRUE(first.has_value());
   EXPECT_EQ(unconfirmed, 1);
-  const double v_sigma = std::sqrt(first->velocity_covariance.trace() / 3.0);
+  const double v_sigma = velocity_sigma_m_s(*first);
   const double v_err = (first->v_world_m_s - rig.v(t_s)).norm();
   EXPECT_LT(v_err, 3.0 * v_sigma) << "v " << first->v_world_m_s.transpose() << " sigma " << v_sigma;
 }
@@ -327,7 +332,7 @@ TEST(Initialization, RestTheImageConfirmsKeepsARestsConfidence) {
       first_estimate_in_motion(true, rig, &t_s, /*expect_solved=*/false, 0, 3.0, &unconfirmed);
   ASSERT_TRUE(first.has_value());
   EXPECT_EQ(unconfirmed, 0);
-  const double v_sigma = std::sqrt(first->velocity_covariance.trace() / 3.0);
+  const double v_sigma = velocity_sigma_m_s(*first);
   EXPECT_LT(v_sigma, 0.1);
   EXPECT_LT(first->v_world_m_s.norm(), 0.05);
 
@@ -340,7 +345,7 @@ TEST(Initialization, RestTheImageConfirmsKeepsARestsConfidence) {
   ASSERT_TRUE(slow_first.has_value());
   EXPECT_EQ(slow_unconfirmed, 0);
   EXPECT_LT(t_s, 2.5);
-  EXPECT_LT(std::sqrt(slow_first->velocity_covariance.trace() / 3.0), 0.1);
+  EXPECT_LT(velocity_sigma_m_s(*slow_first), 0.1);
 
   // A camera that starts 0.3 s before the IMU: the first windows hold frames the raw gyro does
   // not cover. The engine waits for the window to slide past them and still confirms the rest.
@@ -352,7 +357,7 @@ TEST(Initialization, RestTheImageConfirmsKeepsARestsConfidence) {
   ASSERT_TRUE(late_first.has_value());
   EXPECT_EQ(late_unconfirmed, 0);
   EXPECT_LT(t_s, 1.5);
-  EXPECT_LT(std::sqrt(late_first->velocity_covariance.trace() / 3.0), 0.1);
+  EXPECT_LT(velocity_sigma_m_s(*late_first), 0.1);
 }
 
 // Joined cruising at 1.5 m/s, the vehicle starts to accelerate 0.6 s after the solves begin
