@@ -604,7 +604,9 @@ struct VioEngine::Impl {
     const FilterStats& st = filter.stats();
     if (filter.starved_frames() >= options.filter.degraded_starved_frames) {
       e.state = EstimatorState::kDegraded;
-    } else if (st.feature_updates + st.zupt_updates >= options.filter.converged_after_updates) {
+    } else if (st.feature_updates + st.zupt_updates >= options.filter.converged_after_updates &&
+               std::sqrt(e.velocity_covariance.diagonal().maxCoeff()) <=
+                   options.filter.converged_max_velocity_sigma_m_s) {
       e.state = EstimatorState::kConverged;
     } else {
       e.state = EstimatorState::kConverging;
@@ -649,6 +651,11 @@ Result<VioEngine> VioEngine::create(const VioOptions& options, const CameraCalib
   if (f.update_iterations < 1 || f.update_iterations > 10) {
     return fail(ErrorCode::kInvalidArgument, "vio filter.update_iterations: must be 1..10, got {}",
                 f.update_iterations);
+  }
+  if (!(f.converged_max_velocity_sigma_m_s > 0.0)) {
+    return fail(ErrorCode::kInvalidArgument,
+                "vio filter.converged_max_velocity_sigma_m_s: must be > 0, got {}",
+                f.converged_max_velocity_sigma_m_s);
   }
   VioOptions resolved = options;
   resolved.filter.focal_px = 0.5 * (camera.fx + camera.fy);

@@ -110,6 +110,9 @@ struct MsckfOptions {                  // NOLINT(clang-analyzer-optin.performanc
   double diverge_chi2_ratio{5.0};   ///< mean chi2/gate of candidates above this ...
   int diverge_chi2_frames{10};      ///< ... for this many updates in a row = diverged
   int converged_after_updates{30};  ///< feature/ZUPT updates before kConverged
+  /// ... and no velocity axis's std above this: an update count alone would call a start the
+  /// image could not confirm (v = 0 ± 1 m/s) converged, and pre-arm passes on kConverged.
+  double converged_max_velocity_sigma_m_s{0.3};
 };
 
 /// Mean of the IMU part of the state; body = IMU frame, world gravity-aligned z up.

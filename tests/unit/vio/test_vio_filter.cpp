@@ -629,6 +629,45 @@ TEST(Zupt, StillHoverDoesNotDriftAndConverges) {
   EXPECT_LT(est->v_world_m_s.norm(), 0.02);
 }
 
+// "Converged" is what the covariance says, not only an update count: pre-arm passes on it. A
+// still start given a wide velocity prior (as a start the image cannot confirm gets, 1 m/s) is
+// converging until the zero-velocity updates have brought every velocity axis under the limit.
+TEST(Zupt, ConvergedWaitsForTheVelocitySigmaNotOnlyTheUpdateCount) {
+  VioOptions options;
+  options.filter.converged_after_updates = 0;  // the count alone would say converged at once
+  options.filter.init_velocity_sigma_m_s = 1.0;
+  options.filter.converged_max_velocity_sigma_m_s = 0.3;
+  auto engine = VioEngine::create(options, CameraCalibration{});
+  ASSERT_TRUE(engine.has_value());
+  StillRig rig;
+  int converging_wide = 0;  // estimates not converged while a velocity sigma was > 0.3
+  int converged = 0;
+  std::optional<VioEstimate> est;
+  for (int64_t t = kStart; t < kStart + 5'000'000'000; t += 50'000'000) {
+    rig.feed_imu(*engine, t);
+    est = engine->add_tracked(StillRig::frame(t, 40));
+    if (!est) continue;
+    const double worst_sigma = std::sqrt(est->velocity_covariance.diagonal().maxCoeff());
+    if (est->state == EstimatorState::kConverged) {
+      ++converged;
+      EXPECT_LE(worst_sigma, 0.3) << "converged with a velocity sigma of " << worst_sigma;
+    } else if (worst_sigma > 0.3) {
+      ++converging_wide;  // converging, or degraded while the image test waits for its span
+    }
+  }
+  ASSERT_TRUE(est.has_value());
+  EXPECT_GT(converging_wide, 0) << "the start's velocity sigma was never above the limit";
+  EXPECT_GT(converged, 0);
+  EXPECT_EQ(est->state, EstimatorState::kConverged);
+  EXPECT_FALSE(VioEngine::create(
+      [] {
+        VioOptions bad;
+        bad.filter.converged_max_velocity_sigma_m_s = 0.0;
+        return bad;
+      }(),
+      CameraCalibration{}));
+}
+
 TEST(Divergence, StarvationResetsAndCountsAndReinitialises) {
   VioOptions options;
   options.filter.diverge_starved_frames = 10;
