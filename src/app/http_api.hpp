@@ -76,9 +76,9 @@ struct HttpApiOptions {
   int port{8080};                 ///< TCP port; 0 picks a free one (tests)
   std::string token;              ///< bearer token for mutating calls; empty = mutations refused
   std::string web_root;           ///< dashboard files served at /; empty = none
-  std::size_t max_small_body{16 * 1024};      ///< cap for /mode and the calibration session [bytes]
-  std::size_t max_camchain_body{256 * 1024};  ///< cap for the camchain upload [bytes]
-  std::size_t max_bundle_body{64 * 1024 * 1024};  ///< cap for a calibration bundle [bytes]
+  std::size_t max_small_body{16UL * 1024};  ///< cap for /mode and the calibration session [bytes]
+  std::size_t max_camchain_body{256UL * 1024};      ///< cap for the camchain upload [bytes]
+  std::size_t max_bundle_body{64UL * 1024 * 1024};  ///< cap for a calibration bundle [bytes]
   std::size_t sse_queue_max{256};  ///< per-client event queue; oldest dropped when full
   int sse_keepalive_ms{1000};      ///< comment line interval on an idle stream
 };
