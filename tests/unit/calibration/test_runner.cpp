@@ -1,3 +1,4 @@
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 
 #include <filesystem>
@@ -5,6 +6,7 @@
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
+#include <tuple>
 
 #include "calibration/camchain.hpp"
 #include "calibration/runner.hpp"
@@ -230,21 +232,15 @@ TEST(Runner, BadInputsGiveClearErrors) {
   }
   // A time above 2^63 is held by nlohmann as unsigned; read as int64_t it would wrap to a
   // negative stamp instead of being refused.
-  {
+  for (const auto& [where, index, t_ns] :
+       {std::tuple{"frames", std::size_t{0}, uint64_t{9223372036854775808U}},
+        std::tuple{"imu", std::size_t{3}, uint64_t{18446744073709551615U}}}) {
     auto j = good;
-    j["frames"][0]["t_ns"] = uint64_t{9223372036854775808U};
+    j[where][index]["t_ns"] = t_ns;
     auto in = parse_bundle_json(j.dump());
-    ASSERT_FALSE(in);
-    EXPECT_NE(in.error().message.find("bundle.frames[0].t_ns: 9223372036854775808 is out of range"),
-              std::string::npos)
-        << in.error().message;
-  }
-  {
-    auto j = good;
-    j["imu"][3]["t_ns"] = uint64_t{18446744073709551615U};
-    auto in = parse_bundle_json(j.dump());
-    ASSERT_FALSE(in);
-    EXPECT_NE(in.error().message.find("bundle.imu[3].t_ns: 18446744073709551615 is out of range"),
+    ASSERT_FALSE(in) << where;
+    EXPECT_NE(in.error().message.find(
+                  fmt::format("bundle.{}[{}].t_ns: {} is out of range", where, index, t_ns)),
               std::string::npos)
         << in.error().message;
   }
