@@ -6,12 +6,12 @@
 
 #include <algorithm>
 #include <cmath>
-#include <limits>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <vector>
 
+#include "calibration/json_integer.hpp"
 #include "core/fs.hpp"
 
 namespace vn::calibration {
@@ -141,21 +141,12 @@ Status validate(const AprilGrid& g) {
 
 Result<AprilGrid> aprilgrid_from_json(const nlohmann::json& target, std::string_view where) {
   if (!target.is_object()) return fail(ErrorCode::kInvalidArgument, "{}: must be an object", where);
-  // An integer JSON value within int: a float (3.5, 1e300) would otherwise be cast, and a
-  // cast out of range is undefined behaviour.
   const auto integer = [&](const char* key, int& out) -> Status {
     const auto it = target.find(key);
-    if (it == target.end() || !it->is_number_integer()) {
-      return fail(ErrorCode::kInvalidArgument, "{}.{}: missing or not an integer", where, key);
-    }
-    const auto v = it->get<int64_t>();
-    const bool fits =
-        it->is_number_unsigned()
-            ? it->get<uint64_t>() <= static_cast<uint64_t>(std::numeric_limits<int>::max())
-            : v >= std::numeric_limits<int>::min() && v <= std::numeric_limits<int>::max();
-    if (!fits)
-      return fail(ErrorCode::kOutOfRange, "{}.{}: {} is out of range", where, key, it->dump());
-    out = static_cast<int>(v);
+    auto v = json_integer<int>(it == target.end() ? nlohmann::json() : *it,
+                               fmt::format("{}.{}", where, key));
+    if (!v) return tl::unexpected(v.error());
+    out = *v;
     return ok();
   };
   const auto number = [&](const char* key, double& out) -> Status {

@@ -3,12 +3,12 @@
 #include <algorithm>
 #include <array>
 #include <fstream>
-#include <limits>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <sstream>
 
 #include "calibration/camchain.hpp"
+#include "calibration/json_integer.hpp"
 #include "core/fs.hpp"
 
 namespace vn::calibration {
@@ -73,18 +73,10 @@ Result<std::vector<std::string>> split_csv_line(const std::string& line) {
   return out;
 }
 
-// A bundle's "t_ns": a JSON integer that fits int64_t. nlohmann stores values above 2^63 as
-// unsigned, and reading those as int64_t would wrap them to a negative time.
+// A bundle's "t_ns" (nlohmann keeps values above 2^63 unsigned: they must not wrap to negative).
 Result<int64_t> bundle_time_ns(const nlohmann::json& item, const std::string& where) {
   const auto it = item.find("t_ns");
-  if (it == item.end() || !it->is_number_integer()) {
-    return fail(ErrorCode::kInvalidArgument, "{}: missing or not an integer", where);
-  }
-  if (it->is_number_unsigned() &&
-      it->get<uint64_t>() > static_cast<uint64_t>(std::numeric_limits<int64_t>::max())) {
-    return fail(ErrorCode::kOutOfRange, "{}: {} is out of range", where, it->dump());
-  }
-  return it->get<int64_t>();
+  return json_integer<int64_t>(it == item.end() ? nlohmann::json() : *it, where);
 }
 
 }  // namespace
