@@ -112,28 +112,29 @@ std::array<Vec3, 4> AprilGrid::tag_corners(int id) const {
   return {Vec3(x, y, 0.0), Vec3(x + s, y, 0.0), Vec3(x + s, y + s, 0.0), Vec3(x, y + s, 0.0)};
 }
 
-Status validate(const AprilGrid& g) {
+Status validate(const AprilGrid& g, std::string_view where) {
   if (g.rows < 1 || g.rows > 50) {
-    return fail(ErrorCode::kOutOfRange, "target.tagRows: must be in [1, 50], got {}", g.rows);
+    return fail(ErrorCode::kOutOfRange, "{}.tagRows: must be in [1, 50], got {}", where, g.rows);
   }
   if (g.cols < 1 || g.cols > 50) {
-    return fail(ErrorCode::kOutOfRange, "target.tagCols: must be in [1, 50], got {}", g.cols);
+    return fail(ErrorCode::kOutOfRange, "{}.tagCols: must be in [1, 50], got {}", where, g.cols);
   }
   // 36h11 has 587 codes; ids are row-major from 0.
   if (g.tag_count() > 587) {
-    return fail(ErrorCode::kOutOfRange, "target: {}x{} = {} tags exceeds the 587 codes of 36h11",
+    return fail(ErrorCode::kOutOfRange, "{}: {}x{} = {} tags exceeds the 587 codes of 36h11", where,
                 g.rows, g.cols, g.tag_count());
   }
   if (!(g.tag_size_m > 0.001 && g.tag_size_m < 2.0)) {
-    return fail(ErrorCode::kOutOfRange, "target.tagSize: must be in (0.001, 2) m, got {}",
+    return fail(ErrorCode::kOutOfRange, "{}.tagSize: must be in (0.001, 2) m, got {}", where,
                 g.tag_size_m);
   }
   if (!(g.tag_spacing >= 0.0 && g.tag_spacing <= 2.0)) {
     return fail(ErrorCode::kOutOfRange,
-                "target.tagSpacing: must be in [0, 2] (ratio of tagSize), got {}", g.tag_spacing);
+                "{}.tagSpacing: must be in [0, 2] (ratio of tagSize), got {}", where,
+                g.tag_spacing);
   }
   if (g.border_bits != 1 && g.border_bits != 2) {
-    return fail(ErrorCode::kOutOfRange, "target.tagBorderBits: must be 1 or 2, got {}",
+    return fail(ErrorCode::kOutOfRange, "{}.tagBorderBits: must be 1 or 2, got {}", where,
                 g.border_bits);
   }
   return ok();
@@ -165,15 +166,7 @@ Result<AprilGrid> aprilgrid_from_json(const nlohmann::json& target, std::string_
   if (target.contains("tagBorderBits")) {
     if (auto st = integer("tagBorderBits", g.border_bits); !st) return tl::unexpected(st.error());
   }
-  if (auto st = validate(g); !st) {
-    // validate() names the field as "target.<key>"; put it under `where` instead.
-    std::string message = st.error().message;
-    constexpr std::string_view kPrefix = "target";
-    if (std::string_view(message).substr(0, kPrefix.size()) == kPrefix) {
-      message.replace(0, kPrefix.size(), where);
-    }
-    return fail(st.error().code, "{}", message);
-  }
+  if (auto st = validate(g, where); !st) return tl::unexpected(st.error());
   return g;
 }
 

@@ -42,8 +42,8 @@ struct AprilGrid {
   [[nodiscard]] std::array<Vec3, 4> tag_corners(int id) const;
 };
 
-/// Checks every field; the message names it ("target.tagSize: ...").
-Status validate(const AprilGrid& grid);
+/// Checks every field; the message names it under `where` ("target.tagSize: ...").
+Status validate(const AprilGrid& grid, std::string_view where = "target");
 
 /// Reads an API target object ({tagCols, tagRows, tagSize, tagSpacing[, tagBorderBits = 1]},
 /// Kalibr's names) and validates it; errors name the field under `where` ("bundle.target").

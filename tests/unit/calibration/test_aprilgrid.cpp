@@ -2,6 +2,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
@@ -50,6 +51,32 @@ TEST(AprilGrid, ValidationNamesTheField) {
   g = AprilGrid{};
   g.border_bits = 3;
   EXPECT_FALSE(validate(g));
+}
+
+TEST(AprilGrid, ValidationNamesTheFieldUnderTheCallersPath) {
+  AprilGrid g;
+  g.tag_size_m = 0.0;
+  auto st = validate(g);
+  ASSERT_FALSE(st);
+  EXPECT_EQ(st.error().message.rfind("target.tagSize: must be in", 0), 0U) << st.error().message;
+  st = validate(g, "bundle.target");
+  ASSERT_FALSE(st);
+  EXPECT_EQ(st.error().message.rfind("bundle.target.tagSize: must be in", 0), 0U)
+      << st.error().message;
+  g = AprilGrid{};
+  g.rows = 30;
+  g.cols = 30;
+  st = validate(g, "bundle.target");
+  ASSERT_FALSE(st);
+  EXPECT_EQ(st.error().message.rfind("bundle.target: 30x30 = 900 tags", 0), 0U)
+      << st.error().message;
+  // The JSON reader passes its own path through (it used to rewrite the prefix by string).
+  const auto json = nlohmann::json::parse(
+      R"({"tagCols": 6, "tagRows": 6, "tagSize": 0.05, "tagSpacing": 0.3, "tagBorderBits": 3})");
+  const auto parsed = aprilgrid_from_json(json, "session.target");
+  ASSERT_FALSE(parsed);
+  EXPECT_EQ(parsed.error().message.rfind("session.target.tagBorderBits: must be 1 or 2", 0), 0U)
+      << parsed.error().message;
 }
 
 TEST(AprilGrid, TargetYamlRoundTripAndKalibrDefaultBorder) {
