@@ -690,7 +690,10 @@ void print_tables(const BenchOptions& bo, const std::vector<Sequence>& suite) {
     std::string rpe;
     for (const auto& x : r.rpe) {
       if (x.segments == 0) any_skipped_rpe = true;
-      rpe += " " + (x.segments > 0 ? num(x.trans_rmse_m, 6, 3) : std::string("     -"));
+      // Appended in two steps: GCC 12 reports `" " + std::string&&` as a -Wrestrict overlap
+      // (its bug 105651), which the release build shows as a warning.
+      rpe += ' ';
+      rpe += x.segments > 0 ? num(x.trans_rmse_m, 6, 3) : std::string("     -");
     }
     std::printf("%-7s %4llu %6.1f %6.1f %4d | %7s %6s |%s | %7s %6.1f %3d %5s | %9s %8s | %s%s\n",
                 r.id.c_str(), static_cast<unsigned long long>(r.seed), r.duration_s, r.path_m,
