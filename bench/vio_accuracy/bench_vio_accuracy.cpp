@@ -103,7 +103,7 @@ struct BenchOptions {
   int fej{-1};                  // first-estimate Jacobians on (1) / off (0), < 0 = default
   int update_iterations{0};     // engine feature-update iterations override, 0 = default
   int dynamic_init{-1};  // engine in-motion solve on (1) / off (0: v = 0 guess), < 0 = default
-  int dynamic_init_attempts{0};    // engine in-motion solves before the v = 0 fallback, 0 = default
+  double dynamic_init_patience_s{-1.0};  // engine in-motion solve retry time [s], < 0 = default
   std::string tracks{"klt"};       // what the filter sees: klt (the front end) | truth (diagnosis)
   double truth_noise_px{0.0};      // truth tracks: white pixel noise added per observation [px]
   bool track_stats{false};         // measure the front end's tracks against the truth, by age
@@ -484,8 +484,8 @@ RunResult run_one(const BenchOptions& bo, const Sequence& seq, uint64_t seed) {
     vio_options.filter.unresolved_baseline_max_noise_sigmas = bo.unresolved_cap;
   }
   if (bo.dynamic_init >= 0) vio_options.filter.dynamic_init_solve = bo.dynamic_init != 0;
-  if (bo.dynamic_init_attempts > 0) {
-    vio_options.filter.dynamic_init_attempts = bo.dynamic_init_attempts;
+  if (bo.dynamic_init_patience_s >= 0.0) {
+    vio_options.filter.dynamic_init_patience_s = bo.dynamic_init_patience_s;
   }
   auto engine = vn::vio::VioEngine::create(vio_options, calib);
   if (!engine) {
@@ -786,8 +786,8 @@ int run_suite(int argc, char** argv) {
   app.add_option("--fej", bo.fej, "first-estimate Jacobians 1|0 (default: the engine's)");
   app.add_option("--update-iterations", bo.update_iterations,
                  "feature-update iterations (iterated EKF; 0 = the engine's default)");
-  app.add_option("--dynamic-init-attempts", bo.dynamic_init_attempts,
-                 "engine: refused in-motion solves before the v = 0 fallback (0 = default)");
+  app.add_option("--dynamic-init-patience", bo.dynamic_init_patience_s,
+                 "engine in-motion solves retried this long before the v = 0 fallback [s]");
   app.add_option("--dynamic-init", bo.dynamic_init,
                  "engine's in-motion solve: 1 on, 0 off (v = 0 guess) (< 0 = default)");
   app.add_option("--start-at", bo.start_at_s,

@@ -49,6 +49,7 @@ struct VioEngine::Impl {
   // Frames seen before initialisation (in-motion solve), oldest first; IMU clock.
   std::deque<InitFrame> init_frames;
   std::string last_init_error;  // why the last refused in-motion solve was refused (diagnosis)
+  std::optional<int64_t> first_init_refusal_ns;  // IMU time of the first refused in-motion solve
 
   // Counters last: grouped, they leave the struct no padding between wider members.
   int frames_since_rate{0};   // frames since the last rate-update attempt (one per span)
@@ -57,7 +58,6 @@ struct VioEngine::Impl {
   int released_spells{0};     // still spells whose pre-spell clones were let go (diagnosis)
   int zupt_run{0};            // frames in a row with a zero-velocity update
   int reset_counter{0};
-  int dynamic_init_failures{0};    // in-motion solves refused since the filter lost its state
   int solved_inits{0};             // in-motion inits from the solve
   int unconfirmed_still_inits{0};  // still inits the image could not confirm (few features)
 
@@ -78,7 +78,7 @@ struct VioEngine::Impl {
     frames_since_clone = 0;
     parallax_since_clone_px = 0.0;
     init_frames.clear();
-    dynamic_init_failures = 0;
+    first_init_refusal_ns.reset();
   }
 
   // Image test of stillness: the feature motion, rotation removed, against an earlier frame.
@@ -347,7 +347,10 @@ struct VioEngine::Impl {
       // The accel mean is not gravity in motion, and v = 0 may be metres per second off: the
       // first feature update then pulls the state through the wrong minimum (a gyro bias of
       // 0.17 rad/s from a 1.5 m/s start over a floor). Solve both from the tracks when we can.
-      if (f.dynamic_init_solve && dynamic_init_failures < f.dynamic_init_attempts) {
+      const bool patient =
+          !first_init_refusal_ns ||
+          static_cast<double>(t_ns - *first_init_refusal_ns) < f.dynamic_init_patience_s * 1e9;
+      if (f.dynamic_init_solve && patient) {
         const auto dyn_window_ns = static_cast<int64_t>(f.dynamic_init_window_s * 1e9);
         if (init_frames.empty() ||
             static_cast<double>(init_frames.back().t_ns - init_frames.front().t_ns) <
@@ -356,7 +359,7 @@ struct VioEngine::Impl {
         }
         const auto solved = solve_in_motion();
         if (!solved) {
-          ++dynamic_init_failures;
+          if (!first_init_refusal_ns) first_init_refusal_ns = t_ns;
           last_init_error = solved.error().message;
           return false;
         }
@@ -651,6 +654,11 @@ Result<VioEngine> VioEngine::create(const VioOptions& options, const CameraCalib
   if (f.update_iterations < 1 || f.update_iterations > 10) {
     return fail(ErrorCode::kInvalidArgument, "vio filter.update_iterations: must be 1..10, got {}",
                 f.update_iterations);
+  }
+  if (!(f.dynamic_init_patience_s >= 0.0)) {
+    return fail(ErrorCode::kInvalidArgument,
+                "vio filter.dynamic_init_patience_s: must be >= 0, got {}",
+                f.dynamic_init_patience_s);
   }
   if (!(f.converged_max_velocity_sigma_m_s > 0.0)) {
     return fail(ErrorCode::kInvalidArgument,

@@ -67,7 +67,10 @@ struct MsckfOptions {                  // NOLINT(clang-analyzer-optin.performanc
   // A v = 0 ± 1 m/s guess at speed puts the first update's triangulation on a near-zero baseline
   // (tiny depths) whose Jacobian then pins the speed near zero: a corridor joined at 1.4 m/s flew
   // on a 10× small scale after 10 refusals (0.5 s), and was solved 2 s later with more patience.
-  int dynamic_init_attempts{200};  ///< failed solves (one per frame) before the v = 0 fallback
+  // In IMU time, not refusals: there is one solve per frame, so a count would wait 10 s at
+  // 20 Hz but 3.3 s at 60 Hz.
+  double dynamic_init_patience_s{
+      10.0};  ///< in-motion solves retried this long after the first refusal, then v = 0
   double dynamic_init_sigma_scale{3.0};  ///< its sigmas × this (biases, shutter it neglects)
   double dynamic_init_min_velocity_sigma_m_s{0.05};  ///< floor of that velocity sigma
   double dynamic_init_min_attitude_sigma_rad{0.01};  ///< floor of that roll/pitch sigma

@@ -214,16 +214,17 @@ TEST(DynamicInit, RefusesFramesTheImuDoesNotCover) {
 }
 
 // The engine started in motion: its first estimate's velocity, with the solve and without.
-// `attempts` > 0 overrides the refused solves allowed before the v = 0 fallback; `unconfirmed`
+// `patience_s` >= 0 overrides how long refused solves are retried before the v = 0 fallback;
+// `unconfirmed`
 // (if set) receives the engine's count of still inits the image could not confirm.
 std::optional<VioEstimate> first_estimate_in_motion(bool solve, MotionRig& rig, double* t_out,
-                                                    bool expect_solved = true, int attempts = 0,
-                                                    double until_s = 3.0,
+                                                    bool expect_solved = true,
+                                                    double patience_s = -1.0, double until_s = 3.0,
                                                     int* unconfirmed = nullptr,
                                                     int64_t frame_ns = kFrameNs) {
   VioOptions options;
   options.filter.dynamic_init_solve = solve;
-  if (attempts > 0) options.filter.dynamic_init_attempts = attempts;
+  if (patience_s >= 0.0) options.filter.dynamic_init_patience_s = patience_s;
   CameraCalibration camera;
   camera.T_body_cam = rig.T_body_cam;
   auto engine = VioEngine::create(options, camera);
@@ -296,8 +297,9 @@ TEST(Initialization, ACruiseTheImuTakesForRestIsNotInitialisedAsStill) {
   MotionRig rig = steady_rig(Vec3(1.5, 0.0, 0.0));
   double t_s = 0.0;
   // Every solve is refused (no acceleration): the fallback's first output is what is judged, so
-  // it comes after 10 refusals here, while the rig's points (3-8 m ahead) are still in view.
-  const auto first = first_estimate_in_motion(true, rig, &t_s, /*expect_solved=*/false, 10);
+  // it comes 0.5 s after the first refusal here, while the rig's points (3-8 m ahead) are still
+  // in view.
+  const auto first = first_estimate_in_motion(true, rig, &t_s, /*expect_solved=*/false, 0.5);
   ASSERT_TRUE(first.has_value());
   const double v_sigma = velocity_sigma_m_s(*first);
   const double v_err = (first->v_world_m_s - rig.v(t_s)).norm();
@@ -314,7 +316,7 @@ TEST(Initialization, ACruiseWithTooFewFeaturesToJudgeIsNotStartedWithARestsConfi
   double t_s = 0.0;
   int unconfirmed = -1;
   const auto first =
-      first_estimate_in_motion(true, rig, &t_s, /*expect_solved=*/false, 10, 3.0, &unconfirmed);
+      first_estimate_in_motion(true, rig, &t_s, /*expect_solved=*/false, 0.5, 3.0, &unconfirmed);
   ASSERT_TRUE(first.has_value());
   EXPECT_EQ(unconfirmed, 1);
   const double v_sigma = velocity_sigma_m_s(*first);
@@ -329,7 +331,7 @@ TEST(Initialization, RestTheImageConfirmsKeepsARestsConfidence) {
   double t_s = 0.0;
   int unconfirmed = -1;
   const auto first =
-      first_estimate_in_motion(true, rig, &t_s, /*expect_solved=*/false, 0, 3.0, &unconfirmed);
+      first_estimate_in_motion(true, rig, &t_s, /*expect_solved=*/false, -1.0, 3.0, &unconfirmed);
   ASSERT_TRUE(first.has_value());
   EXPECT_EQ(unconfirmed, 0);
   const double v_sigma = velocity_sigma_m_s(*first);
@@ -340,7 +342,7 @@ TEST(Initialization, RestTheImageConfirmsKeepsARestsConfidence) {
   // against the newest earlier frame, instead of waiting for one inside the window forever.
   MotionRig slow = rig;
   int slow_unconfirmed = -1;
-  const auto slow_first = first_estimate_in_motion(true, slow, &t_s, /*expect_solved=*/false, 0,
+  const auto slow_first = first_estimate_in_motion(true, slow, &t_s, /*expect_solved=*/false, -1.0,
                                                    5.0, &slow_unconfirmed, 1'000'000'000);
   ASSERT_TRUE(slow_first.has_value());
   EXPECT_EQ(slow_unconfirmed, 0);
@@ -352,8 +354,8 @@ TEST(Initialization, RestTheImageConfirmsKeepsARestsConfidence) {
   MotionRig late_imu = steady_rig(Vec3::Zero());
   late_imu.imu_from_s = 0.3;
   int late_unconfirmed = -1;
-  const auto late_first = first_estimate_in_motion(true, late_imu, &t_s, /*expect_solved=*/false, 0,
-                                                   3.0, &late_unconfirmed);
+  const auto late_first = first_estimate_in_motion(true, late_imu, &t_s, /*expect_solved=*/false,
+                                                   -1.0, 3.0, &late_unconfirmed);
   ASSERT_TRUE(late_first.has_value());
   EXPECT_EQ(late_unconfirmed, 0);
   EXPECT_LT(t_s, 1.5);
@@ -372,16 +374,39 @@ TEST(Initialization, AJoinAtCruiseWaitsForTheSolveRatherThanGuessingZero) {
   };
   MotionRig rig = make_rig();
   double t_s = 0.0;
-  const auto solved = first_estimate_in_motion(true, rig, &t_s, /*expect_solved=*/true, 0, 8.0);
+  const auto solved = first_estimate_in_motion(true, rig, &t_s, /*expect_solved=*/true, -1.0, 8.0);
   ASSERT_TRUE(solved.has_value());
   EXPECT_GT(t_s, rig.accel_from_s);
   EXPECT_NEAR(solved->v_world_m_s.norm(), rig.v(t_s).norm(), 0.1);
 
   MotionRig rig2 = make_rig();
-  const auto guessed = first_estimate_in_motion(true, rig2, &t_s, /*expect_solved=*/false, 10, 8.0);
+  const auto guessed =
+      first_estimate_in_motion(true, rig2, &t_s, /*expect_solved=*/false, 0.5, 8.0);
   ASSERT_TRUE(guessed.has_value());
   EXPECT_LT(t_s, rig2.accel_from_s);
   EXPECT_LT(guessed->v_world_m_s.norm(), 0.2 * rig2.v(t_s).norm());
+}
+
+// The patience is time, not a count of refusals (one per frame): a 60 Hz camera falls back to
+// the v = 0 guess when a 20 Hz one does (a count of 10 gave 0.17 s against 0.5 s).
+TEST(Initialization, TheFallbackWaitsTheSameTimeAtAnyCameraRate) {
+  double t20_s = 0.0;
+  double t60_s = 0.0;
+  MotionRig rig20 = steady_rig(Vec3(1.5, 0.0, 0.0));
+  const auto at20 = first_estimate_in_motion(true, rig20, &t20_s, /*expect_solved=*/false, 0.5);
+  MotionRig rig60 = steady_rig(Vec3(1.5, 0.0, 0.0));
+  const auto at60 = first_estimate_in_motion(true, rig60, &t60_s, /*expect_solved=*/false, 0.5, 3.0,
+                                             nullptr, 1'000'000'000 / 60);
+  ASSERT_TRUE(at20.has_value());
+  ASSERT_TRUE(at60.has_value());
+  EXPECT_NEAR(t60_s, t20_s, 0.06);
+  // And a longer patience waits longer.
+  double t_long_s = 0.0;
+  MotionRig rig_long = steady_rig(Vec3(1.5, 0.0, 0.0));
+  const auto patient =
+      first_estimate_in_motion(true, rig_long, &t_long_s, /*expect_solved=*/false, 1.0);
+  ASSERT_TRUE(patient.has_value());
+  EXPECT_NEAR(t_long_s - t20_s, 0.5, 0.06);
 }
 
 }  // namespace
