@@ -215,8 +215,7 @@ TEST(DynamicInit, RefusesFramesTheImuDoesNotCover) {
 
 // The engine started in motion: its first estimate's velocity, with the solve and without.
 // `patience_s` >= 0 overrides how long refused solves are retried before the v = 0 fallback;
-// `unconfirmed`
-// (if set) receives the engine's count of still inits the image could not confirm.
+// `unconfirmed` (if set) receives the engine's count of still inits the image could not confirm.
 std::optional<VioEstimate> first_estimate_in_motion(bool solve, MotionRig& rig, double* t_out,
                                                     bool expect_solved = true,
                                                     double patience_s = -1.0, double until_s = 3.0,
