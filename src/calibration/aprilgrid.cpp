@@ -143,9 +143,7 @@ Status validate(const AprilGrid& g, std::string_view where) {
 Result<AprilGrid> aprilgrid_from_json(const nlohmann::json& target, std::string_view where) {
   if (!target.is_object()) return fail(ErrorCode::kInvalidArgument, "{}: must be an object", where);
   const auto integer = [&](const char* key, int& out) -> Status {
-    const auto it = target.find(key);
-    auto v = json_integer<int>(it == target.end() ? nlohmann::json() : *it,
-                               fmt::format("{}.{}", where, key));
+    auto v = json_integer_field<int>(target, key, fmt::format("{}.{}", where, key));
     if (!v) return tl::unexpected(v.error());
     out = *v;
     return ok();

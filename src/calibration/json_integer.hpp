@@ -27,4 +27,14 @@ Result<T> json_integer(const nlohmann::json& value, std::string_view where) {
   return static_cast<T>(value.get<int64_t>());
 }
 
+/// object[key] as T under json_integer's rules; a missing key (or an `object` that is not one:
+/// nlohmann's find() then finds nothing) is refused as "missing". Errors name the field `where`.
+template <typename T>
+Result<T> json_integer_field(const nlohmann::json& object, const char* key,
+                             std::string_view where) {
+  static const nlohmann::json missing;  // null, not an integer: refused by json_integer
+  const auto it = object.find(key);
+  return json_integer<T>(it == object.end() ? missing : *it, where);
+}
+
 }  // namespace vn::calibration

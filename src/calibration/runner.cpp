@@ -73,12 +73,6 @@ Result<std::vector<std::string>> split_csv_line(const std::string& line) {
   return out;
 }
 
-// A bundle's "t_ns" (nlohmann keeps values above 2^63 unsigned: they must not wrap to negative).
-Result<int64_t> bundle_time_ns(const nlohmann::json& item, const std::string& where) {
-  const auto it = item.find("t_ns");
-  return json_integer<int64_t>(it == item.end() ? nlohmann::json() : *it, where);
-}
-
 }  // namespace
 
 Result<std::string> base64_decode(std::string_view text) {
@@ -194,7 +188,8 @@ Result<CalibrationInput> parse_bundle_json(std::string_view text) {
     }
     for (size_t i = 0; i < j["frames"].size(); ++i) {
       const auto& f = j["frames"][i];
-      auto t_frame_ns = bundle_time_ns(f, fmt::format("bundle.frames[{}].t_ns", i));
+      auto t_frame_ns =
+          json_integer_field<int64_t>(f, "t_ns", fmt::format("bundle.frames[{}].t_ns", i));
       if (!t_frame_ns) return tl::unexpected(t_frame_ns.error());
       if (!f.contains("png") || !f["png"].is_string()) {
         return fail(ErrorCode::kInvalidArgument, "bundle.frames[{}].png: missing or not a string",
@@ -213,7 +208,8 @@ Result<CalibrationInput> parse_bundle_json(std::string_view text) {
       if (!j["imu"].is_array()) return fail(ErrorCode::kInvalidArgument, "bundle.imu: not a list");
       for (size_t i = 0; i < j["imu"].size(); ++i) {
         const auto& s = j["imu"][i];
-        auto t_imu_ns = bundle_time_ns(s, fmt::format("bundle.imu[{}].t_ns", i));
+        auto t_imu_ns =
+            json_integer_field<int64_t>(s, "t_ns", fmt::format("bundle.imu[{}].t_ns", i));
         if (!t_imu_ns) return tl::unexpected(t_imu_ns.error());
         if (!s.contains("gyro") || !s["gyro"].is_array() || s["gyro"].size() != 3) {
           return fail(ErrorCode::kInvalidArgument, "bundle.imu[{}].gyro: must be [x, y, z] rad/s",

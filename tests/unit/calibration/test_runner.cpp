@@ -9,6 +9,7 @@
 #include <tuple>
 
 #include "calibration/camchain.hpp"
+#include "calibration/json_integer.hpp"
 #include "calibration/runner.hpp"
 #include "calibration/testing/board_view.hpp"
 #include "core/fs.hpp"
@@ -17,6 +18,20 @@ namespace vn::calibration {
 namespace {
 
 namespace fs = std::filesystem;
+
+TEST(JsonInteger, AFieldIsReadOrRefusedUnderTheCallersName) {
+  const auto obj = nlohmann::json::parse(R"({"n": 7, "f": 3.5, "big": 4294967296})");
+  ASSERT_TRUE(json_integer_field<int>(obj, "n", "x.n"));
+  EXPECT_EQ(*json_integer_field<int>(obj, "n", "x.n"), 7);
+  const auto message = [&](const nlohmann::json& o, const char* key) {
+    auto v = json_integer_field<int>(o, key, "x.field");
+    return v ? std::string("accepted") : v.error().message;
+  };
+  EXPECT_EQ(message(obj, "absent"), "x.field: missing or not an integer");
+  EXPECT_EQ(message(obj, "f"), "x.field: missing or not an integer");
+  EXPECT_EQ(message(nlohmann::json::array({1, 2}), "n"), "x.field: missing or not an integer");
+  EXPECT_EQ(message(obj, "big"), "x.field: 4294967296 is out of range");
+}
 
 /// One simulated session shared by the runner tests (rendering is the slow part).
 const testing::Session& session() {
