@@ -387,7 +387,8 @@ TEST(Initialization, AJoinAtCruiseWaitsForTheSolveRatherThanGuessingZero) {
 }
 
 // The patience is time, not a count of refusals (one per frame): a 60 Hz camera falls back to
-// the v = 0 guess when a 20 Hz one does (a count of 10 gave 0.17 s against 0.5 s).
+// the v = 0 guess when a 20 Hz one does (10 refusals are 0.17 s at 60 Hz, 0.5 s at 20 Hz; with a
+// count, the first outputs came at 1.18 s against 1.50 s).
 TEST(Initialization, TheFallbackWaitsTheSameTimeAtAnyCameraRate) {
   double t20_s = 0.0;
   double t60_s = 0.0;
