@@ -506,7 +506,7 @@ RunResult run_one(const BenchOptions& bo, const Sequence& seq, uint64_t seed) {
     trace << "t_s,px,py,pz,vx,vy,vz,ex,ey,ez,evx,evy,evz,feat,used,rej,upd,zupt,"
              "chi2,starved,state,resets,bgx,bgy,bgz,bax,bay,baz,tbgx,tbgy,tbgz,tbax,tbay,tbaz,"
              "still,zref,svx,svy,svz,sbax,sbay,sbaz,syaw,tiltx,tilty,yawerr,dvux,dvuy,dvuz,aerrx,"
-             "aerry,aerrz\n";
+             "aerry,aerrz,stiltx,stilty\n";
   }
   vn::sim::ImuTruthSample last_truth_imu;
   // The engine (and the baseline) may join late: everything before is drained unseen.
@@ -565,7 +565,8 @@ RunResult run_one(const BenchOptions& bo, const Sequence& seq, uint64_t seed) {
       const Vec3 ev = out ? out->v_world_m_s : Vec3::Zero();
       const Vec3 bg = out ? out->gyro_bias_rad_s : Vec3::Zero();
       const Vec3 ba = out ? out->accel_bias_m_s2 : Vec3::Zero();
-      // Filter sigmas (velocity, accel bias, yaw): is the error within what the filter admits?
+      // Filter sigmas (velocity, accel bias, yaw, tilt): is the error within what the filter
+      // admits?
       const auto& P = engine->filter().covariance();
       auto sigma = [&](int i) { return P.rows() > i ? std::sqrt(std::max(P(i, i), 0.0)) : 0.0; };
       // World-frame attitude error (x, y: tilt; z: yaw) and this frame's feature-update dv
@@ -585,7 +586,7 @@ RunResult run_one(const BenchOptions& bo, const Sequence& seq, uint64_t seed) {
                     "%.3f,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%d,%d,"
                     "%d,%d,%d,%.3f,%d,%d,%d,%.5f,%.5f,%.5f,%.4f,%.4f,%.4f,%.5f,%.5f,%.5f,%.4f,%.4f,"
                     "%.4f,%d,%d,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%.5f,"
-                    "%.6f,%.6f,%.6f,%.5f,%.5f,%.5f,%.5f,%.5f,%.5f\n",
+                    "%.6f,%.6f,%.6f,%.5f,%.5f,%.5f,%.5f,%.5f,%.5f,%.6f,%.6f\n",
                     vn::ns_to_s(t_imu - sim->start_ns()), p.x(), p.y(), p.z(), tr.v_world_m_s.x(),
                     tr.v_world_m_s.y(), tr.v_world_m_s.z(), ep.x(), ep.y(), ep.z(), ev.x(), ev.y(),
                     ev.z(), out ? out->feature_count : 0, st.features_used, st.features_rejected,
@@ -599,7 +600,8 @@ RunResult run_one(const BenchOptions& bo, const Sequence& seq, uint64_t seed) {
                     sigma(vn::vio::kVel), sigma(vn::vio::kVel + 1), sigma(vn::vio::kVel + 2),
                     sigma(vn::vio::kBa), sigma(vn::vio::kBa + 1), sigma(vn::vio::kBa + 2),
                     sigma(vn::vio::kTheta + 2), dth.x(), dth.y(), dth.z(), dvu.x(), dvu.y(),
-                    dvu.z(), aerr.x(), aerr.y(), aerr.z());
+                    dvu.z(), aerr.x(), aerr.y(), aerr.z(), sigma(vn::vio::kTheta),
+                    sigma(vn::vio::kTheta + 1));
       trace << line;
     }
     if (!out) continue;
