@@ -203,6 +203,15 @@ inline SourcesFactory faulty_sources(SimWorld& world, FaultControls& f, const Cl
   };
 }
 
+/// Sample time of a message the FC received, on our monotonic clock: the rig's firmware is
+/// ArduPilot, which takes our stamps as they are.
+inline int64_t sample_ns(const mavlink::OpticalFlow& f) {
+  return static_cast<int64_t>(f.time_usec) * kNsPerUs;
+}
+inline int64_t sample_ns(const mavlink::DistanceSensor& d) {
+  return static_cast<int64_t>(d.time_boot_ms) * kNsPerMs;
+}
+
 /// Service + simulated FC + faults, started and healthy.
 struct Rig {
   const Clock& clock = MonotonicClock::instance();
@@ -363,7 +372,7 @@ struct Rig {
   }
 
   /// Everything the FC got in [t0, t1]: no OPTICAL_FLOW or DISTANCE_SENSOR older on arrival than
-  /// `max_age_ns` (ArduPilot stamps are our monotonic clock), flow stamps strictly increasing.
+  /// `max_age_ns` (by `sample_ns`), flow stamps strictly increasing.
   struct Audit {
     int flows{0};
     int distances{0};
@@ -381,16 +390,14 @@ struct Rig {
         last_us = f->time_usec;
         if (r.t_rx_ns < t0 || r.t_rx_ns > t1) continue;
         ++a.flows;
-        const double age =
-            static_cast<double>(r.t_rx_ns - static_cast<int64_t>(f->time_usec) * 1000);
+        const double age = static_cast<double>(r.t_rx_ns - sample_ns(*f));
         a.max_flow_age_ms = std::max(a.max_flow_age_ms, age / 1e6);
         EXPECT_LE(age, static_cast<double>(max_age_ns))
             << "OPTICAL_FLOW " << age / 1e6 << " ms old on arrival";
       } else if (const auto* d = std::get_if<mavlink::DistanceSensor>(&r.msg)) {
         if (r.t_rx_ns < t0 || r.t_rx_ns > t1) continue;
         ++a.distances;
-        const double age =
-            static_cast<double>(r.t_rx_ns - static_cast<int64_t>(d->time_boot_ms) * kNsPerMs);
+        const double age = static_cast<double>(r.t_rx_ns - sample_ns(*d));
         a.max_distance_age_ms = std::max(a.max_distance_age_ms, age / 1e6);
         EXPECT_LE(age, static_cast<double>(max_age_ns))
             << "DISTANCE_SENSOR " << age / 1e6 << " ms old on arrival";

@@ -203,14 +203,14 @@ TEST(SensorFaults, RangefinderOutOfRangeThenNoisy) {
   int distances_before = 0;
   int distances_after = 0;
   double max_err = 0;
-  // Each message is judged by its own sample time (ArduPilot's stamps are our monotonic clock),
-  // not by when it arrived: a reading taken just before the verdict may reach the FC just after
-  // the API shows it, when the estimate between the two is slow (2 busy cores under ASan).
+  // Each message is judged by its own sample time (`sample_ns`), not by when it arrived: a reading
+  // taken just before the verdict may reach the FC just after the API shows it, when the estimate
+  // between the two is slow (2 busy cores under ASan).
   const int64_t t_detected = t_noise + s_to_ns(dn.prearm_s);
   for (const auto& r : rig.fc().received()) {
     if (r.t_rx_ns < t_noise || r.t_rx_ns > t_noise1) continue;
     if (const auto* ds = std::get_if<mavlink::DistanceSensor>(&r.msg)) {
-      const int64_t t_sample = static_cast<int64_t>(ds->time_boot_ms) * kNsPerMs;
+      const int64_t t_sample = sample_ns(*ds);
       ++(t_sample > t_detected ? distances_after : distances_before);
       EXPECT_GE(ds->current_distance_cm, ds->min_distance_cm);
       EXPECT_LE(ds->current_distance_cm, ds->max_distance_cm);
@@ -218,7 +218,7 @@ TEST(SensorFaults, RangefinderOutOfRangeThenNoisy) {
       max_err = std::max(max_err, std::abs(ds->current_distance_cm / 100.0 - t.height_m));
     }
     if (const auto* f = std::get_if<mavlink::OpticalFlow>(&r.msg);
-        f && static_cast<int64_t>(f->time_usec) * kNsPerUs > t_detected) {
+        f && sample_ns(*f) > t_detected) {
       EXPECT_LE(f->ground_distance_m, 0.0f) << "flow carries a distance from a noisy sensor";
     }
   }
