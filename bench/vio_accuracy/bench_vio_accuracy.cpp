@@ -17,6 +17,8 @@
 //   b       corridor_run (60 m) in a 3 m × 2.5 m × 80 m corridor, forward camera
 //   b_dash  (not in the default list; a diagnostic) the same corridor and weave flown as
 //           corridor_dash: up to speed at a multirotor's 1 m/s², cruise, brake
+//   b_range (not in the default list; a diagnostic) b with a downward rangefinder over the
+//           corridor's floor: what a height measurement adds to the slow ramp's scale
 //   c       survey: downward camera + rangefinder over the floor, height sweeping 1–5 m
 //   d_fwd   hover_square (take off to 3 m, hover 60 s ±2.5 cm, 10 m square, hover 50 s),
 //           forward camera in a room whose front wall is 6 m ahead of the hover point
@@ -384,6 +386,8 @@ std::vector<Sequence> make_suite(const BenchOptions& bo) {
                corridor("corridor_run")});
   s.push_back({"b_dash", "corridor as b, run at a multirotor's 1 m/s2 (diagnostic)", false, false,
                corridor("corridor_dash")});
+  s.push_back({"b_range", "corridor as b, plus a downward rangefinder (diagnostic)", false, true,
+               corridor("corridor_run")});
   s.push_back(
       {"c", "floor, downward camera + range, figure8 at 1-5 m", false, true, [](SimOptions& o) {
          o.trajectory = "survey";
@@ -762,7 +766,7 @@ int run_suite(int argc, char** argv) {
   app.allow_extras();  // --benchmark_* go to Google Benchmark
   app.add_option("--seeds", bo.seeds, "seeds per sequence")->check(CLI::Range(1, 100));
   app.add_option("--sequences", bo.sequences,
-                 "comma-separated: a,b,c,d_fwd,d_down (d = both), b_dash");
+                 "comma-separated: a,b,c,d_fwd,d_down (d = both), b_dash, b_range");
   app.add_option("--width", bo.width, "image width [px]")->check(CLI::Range(64, 4096));
   app.add_option("--height", bo.height, "image height [px]")->check(CLI::Range(48, 4096));
   app.add_option("--camera-hz", bo.camera_hz, "camera rate [Hz]")->check(CLI::Range(1.0, 240.0));
@@ -884,7 +888,8 @@ int run_suite(int argc, char** argv) {
   for (const auto& w : wanted) {
     auto it = std::find_if(all.begin(), all.end(), [&](const Sequence& s) { return s.id == w; });
     if (it == all.end()) {
-      std::fprintf(stderr, "--sequences: unknown '%s' (a,b,c,d,d_fwd,d_down,b_dash)\n", w.c_str());
+      std::fprintf(stderr, "--sequences: unknown '%s' (a,b,c,d,d_fwd,d_down,b_dash,b_range)\n",
+                   w.c_str());
       return 2;
     }
     suite.push_back(*it);

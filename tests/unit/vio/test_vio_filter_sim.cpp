@@ -2,12 +2,15 @@
 // biased IMU, rangefinder, downward camera over the textured ground.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <optional>
 
 #include "sim/calibration.hpp"
+#include "sim/camera_model.hpp"
 #include "sim/simulator.hpp"
 #include "vio/engine.hpp"
 
@@ -149,6 +152,61 @@ TEST(VioSim, HoverWithRangefinderStaysPut) {
   EXPECT_EQ(r.resets, 0);
   EXPECT_LT(r.final_error_m, 0.10);
   EXPECT_LT(r.ate_rmse_m, 0.10);
+}
+
+// A forward camera with a downward rangefinder (the usual VIO build): the range is the body's
+// height over the floor whatever way the camera looks, so the engine must take it here too
+// (the bench's b_range: it halves the slow corridor's error). The flight leaves the ground's
+// height 1.3 m and weaves ±0.15 m; the readings must be used, not gated away.
+TEST(VioSim, ForwardCameraTakesTheDownwardRangefinderAsHeight) {
+  sim::SimOptions o = base_options();
+  o.T_body_cam = sim::forward_T_body_cam();
+  o.scene.kind = "corridor";
+  o.trajectory = "corridor_dash";
+  o.height_m = 1.3;
+  o.speed_m_s = 1.5;
+  o.duration_s = 8.0;
+  auto simulator = sim::Simulator::create(o);
+  ASSERT_TRUE(simulator.has_value()) << simulator.error().describe();
+  auto engine = VioEngine::create(VioOptions{}, sim::calibration_of(o));
+  ASSERT_TRUE(engine.has_value());
+  int outputs = 0;
+  double max_height_error_m = 0.0;
+  double last_height_sigma_m = 0.0;
+  std::optional<double> z0_est;
+  std::optional<double> z0_true;
+  while (auto frame = simulator->next_frame()) {
+    const int64_t t_imu = frame->truth.t_ns;
+    for (const ImuSample& s : simulator->imu_until(t_imu)) engine->add_imu(s);
+    for (const RangeReading& r : simulator->range_until(t_imu)) engine->add_range(r);
+    const auto e = engine->add_frame(frame->frame);
+    if (!e || e->state == EstimatorState::kFailed) continue;
+    ++outputs;
+    last_height_sigma_m = std::sqrt(e->pose_covariance(2, 2));
+    // Heights relative to the first output: the world's origin is the engine's start.
+    const double z_est = e->T_world_body.translation().z();
+    const double z_true = frame->truth.T_world_body.translation().z();
+    if (!z0_est) {
+      z0_est = z_est;
+      z0_true = z_true;
+    }
+    max_height_error_m =
+        std::max(max_height_error_m, std::abs((z_est - *z0_est) - (z_true - *z0_true)));
+  }
+  const FilterStats& st = engine->filter().stats();
+  std::printf(
+      "[vio sim] corridor, forward + range: %d outputs, %d range updates, %d rejected, "
+      "max height error %.3f m, height sigma at the end %.3f m\n",
+      outputs, st.range_updates, st.range_rejected, max_height_error_m, last_height_sigma_m);
+  EXPECT_EQ(engine->reset_counter(), 0);
+  EXPECT_GT(outputs, 120);
+  // One reading per frame after the first (which learns the floor); a few may fail the gate.
+  EXPECT_GT(st.range_updates, outputs * 8 / 10) << "rejected " << st.range_rejected;
+  EXPECT_LT(st.range_rejected, outputs / 10);
+  EXPECT_LT(max_height_error_m, 0.05);
+  // What the updates add: vision alone holds the height to 0.020 m sigma after 8 s here (the
+  // updates counted but not applied, measured), the range to 0.007 m.
+  EXPECT_LT(last_height_sigma_m, 0.012);
 }
 
 // The diagnosis seam: the callback sees every frame's tracks before the filter, and what it
