@@ -103,6 +103,7 @@ struct BenchOptions {
   double unresolved{-1.0};    // engine's unresolved-baseline sigmas (0 = off), < 0 = default
   double unresolved_cap{-1.0};  // its noise cap in pixel sigmas, < 0 = default
   int fej{-1};                  // first-estimate Jacobians on (1) / off (0), < 0 = default
+  int floor_tracks{-1};         // a forward camera's floor tracks on (1) / off (0), < 0 = default
   int update_iterations{0};     // engine feature-update iterations override, 0 = default
   int dynamic_init{-1};  // engine in-motion solve on (1) / off (0: v = 0 guess), < 0 = default
   double dynamic_init_patience_s{-1.0};  // engine in-motion solve retry time [s], < 0 = default
@@ -482,6 +483,7 @@ RunResult run_one(const BenchOptions& bo, const Sequence& seq, uint64_t seed) {
   if (bo.affine_iterations > 0) vio_options.tracker.affine_max_iterations = bo.affine_iterations;
   if (bo.affine_eps > 0.0) vio_options.tracker.affine_epsilon_px = bo.affine_eps;
   if (bo.fej >= 0) vio_options.filter.first_estimate_jacobians = bo.fej != 0;
+  if (bo.floor_tracks >= 0) vio_options.filter.ground_plane_tracks = bo.floor_tracks != 0;
   if (bo.update_iterations > 0) vio_options.filter.update_iterations = bo.update_iterations;
   if (bo.unresolved >= 0.0) vio_options.filter.unresolved_baseline_sigmas = bo.unresolved;
   if (bo.unresolved_cap >= 0.0) {
@@ -790,6 +792,9 @@ int run_suite(int argc, char** argv) {
   app.add_option("--unresolved-baseline-cap", bo.unresolved_cap,
                  "engine: that rule's noise cap in pixel sigmas (< 0 = default)");
   app.add_option("--fej", bo.fej, "first-estimate Jacobians 1|0 (default: the engine's)");
+  app.add_option("--floor-tracks", bo.floor_tracks,
+                 "a forward camera's floor tracks held to the range's floor 1|0 (default: the "
+                 "engine's)");
   app.add_option("--update-iterations", bo.update_iterations,
                  "feature-update iterations (iterated EKF; 0 = the engine's default)");
   app.add_option("--dynamic-init-patience", bo.dynamic_init_patience_s,

@@ -651,6 +651,12 @@ Result<VioEngine> VioEngine::create(const VioOptions& options, const CameraCalib
                 "vio filter: unresolved_baseline_sigmas and its noise cap must be >= 0, got {} {}",
                 f.unresolved_baseline_sigmas, f.unresolved_baseline_max_noise_sigmas);
   }
+  if (!(f.ground_plane_member_band > 0.0 && f.ground_plane_member_band < 0.5) ||
+      !(f.ground_plane_member_parallax > 0.0) || f.ground_plane_member_min_tracks < 1) {
+    return fail(ErrorCode::kInvalidArgument,
+                "vio filter: ground_plane_member_band must be in (0, 0.5), "
+                "ground_plane_member_parallax > 0, ground_plane_member_min_tracks >= 1");
+  }
   if (f.update_iterations < 1 || f.update_iterations > 10) {
     return fail(ErrorCode::kInvalidArgument, "vio filter.update_iterations: must be 1..10, got {}",
                 f.update_iterations);

@@ -490,6 +490,68 @@ bool MsckfFilter::plane_usable() const {
   return -axis_world.z() > options_.ground_plane_min_down;
 }
 
+std::vector<bool> MsckfFilter::floor_tracks(const std::vector<Track>& tracks) const {
+  std::vector<bool> out(tracks.size(), false);
+  if (!options_.ground_plane || !options_.ground_plane_tracks || !floor_z_m_ || plane_usable()) {
+    return out;
+  }
+  // Scale-free: each track's first view, sent to the floor along its ray, fits its last view
+  // for one factor k on the filter's baseline between the two. A floor point gives the true k;
+  // a point z above the floor gives k·h/(h − z), larger; the ceiling a negative k. So the floor
+  // is the densest low cluster of k, found without trusting the filter's scale.
+  std::vector<double> k(tracks.size(), std::numeric_limits<double>::quiet_NaN());
+  std::vector<double> ks;
+  for (size_t t = 0; t < tracks.size(); ++t) {
+    const Track& tr = tracks[t];
+    int first = -1;
+    int last = -1;
+    size_t kf = 0;
+    size_t kl = 0;
+    for (size_t v = 0; v < tr.frames.size(); ++v) {
+      const int c = clone_index(tr.frames[v]);
+      if (c < 0) continue;
+      if (first < 0) {
+        first = c;
+        kf = v;
+      }
+      last = c;
+      kl = v;
+    }
+    if (first < 0 || last == first) continue;
+    const Iso3 Ti = camera_pose(clones_[static_cast<size_t>(first)], T_body_cam_);
+    const Iso3 Tj = camera_pose(clones_[static_cast<size_t>(last)], T_body_cam_);
+    const Vec3 m = Ti.linear() * Vec3(tr.xy[kf].x(), tr.xy[kf].y(), 1.0);
+    const double h = Ti.translation().z() - *floor_z_m_;
+    if (!(m.z() < -0.05) || !(h > options_.min_depth_m)) continue;  // the ray must hit the floor
+    const Vec3 a = Tj.linear().transpose() * (-h / m.z() * m);
+    const Vec3 b = Tj.linear().transpose() * (Tj.translation() - Ti.translation());
+    const Vec3 xj(tr.xy[kl].x(), tr.xy[kl].y(), 1.0);
+    const Vec3 xb = xj.cross(b);
+    const Vec3 xa = xj.cross(a);
+    // The baseline must move the point across its ray, or k is unresolved.
+    if (!(xb.norm() > options_.ground_plane_member_parallax * a.norm())) continue;
+    k[t] = xb.dot(xa) / xb.squaredNorm();
+    if (k[t] > 0.0) ks.push_back(k[t]);
+  }
+  if (static_cast<int>(ks.size()) < options_.ground_plane_member_min_tracks) return out;
+  std::sort(ks.begin(), ks.end());
+  const double band = options_.ground_plane_member_band;
+  size_t best = 0;
+  double best_k = 0.0;
+  for (size_t lo = 0, hi = 0; lo < ks.size(); ++lo) {
+    while (hi < ks.size() && ks[hi] <= ks[lo] * (1.0 + 2.0 * band)) ++hi;
+    if (hi - lo > best) {  // strictly more: ties keep the lower cluster
+      best = hi - lo;
+      best_k = ks[lo] * (1.0 + band);
+    }
+  }
+  if (static_cast<int>(best) < options_.ground_plane_member_min_tracks) return out;
+  for (size_t t = 0; t < tracks.size(); ++t) {
+    out[t] = std::isfinite(k[t]) && std::abs(k[t] / best_k - 1.0) < band;
+  }
+  return out;
+}
+
 namespace {
 
 // Kalman gain of measurement Jacobian H against covariance P, isotropic noise variance.
@@ -539,14 +601,14 @@ void stack_rows(const std::vector<MatX>& Hs, const std::vector<VecX>& rs, Eigen:
 
 }  // namespace
 
-void MsckfFilter::stack_tracks(const std::vector<const Track*>& tracks, bool use_plane, MatX& H,
-                               VecX& r) const {
+void MsckfFilter::stack_tracks(const std::vector<const Track*>& tracks,
+                               const std::vector<bool>& use_plane, MatX& H, VecX& r) const {
   std::vector<MatX> Hs;
   std::vector<VecX> rs;
-  for (const Track* t : tracks) {
+  for (size_t i = 0; i < tracks.size(); ++i) {
     MatX Ht;
     VecX rt;
-    if (!feature_jacobian(*t, use_plane, Ht, rt)) continue;
+    if (!feature_jacobian(*tracks[i], use_plane[i], Ht, rt)) continue;
     Hs.push_back(std::move(Ht));
     rs.push_back(std::move(rt));
   }
@@ -575,10 +637,14 @@ void MsckfFilter::update_with_tracks(std::vector<Track>& tracks) {
   // its depth from the filter's own (possibly wrong) scale and confirm it. (The state does not
   // change before the stacked update below, so this holds for every track.)
   const bool on_plane = plane_usable();
-  for (const Track& t : tracks) {
+  std::vector<bool> used_plane;
+  const std::vector<bool> floor = floor_tracks(tracks);
+  for (size_t ti = 0; ti < tracks.size(); ++ti) {
+    const Track& t = tracks[ti];
     MatX H;
     VecX r;
-    if (!feature_jacobian(t, on_plane, H, r)) {
+    const bool plane = on_plane || floor[ti];
+    if (!feature_jacobian(t, plane, H, r)) {
       ++stats_.features_rejected;
       continue;
     }
@@ -591,8 +657,9 @@ void MsckfFilter::update_with_tracks(std::vector<Track>& tracks) {
       ++stats_.features_rejected;
       continue;
     }
-    if (on_plane) ++stats_.plane_features;
+    if (plane) ++stats_.plane_features;
     used.push_back(&t);
+    used_plane.push_back(plane);
     Hs.push_back(std::move(H));
     rs.push_back(std::move(r));
   }
@@ -629,7 +696,7 @@ void MsckfFilter::update_with_tracks(std::vector<Track>& tracks) {
       MatX H_next;
       VecX r_next;
       if (!converged && it + 1 < options_.update_iterations) {
-        stack_tracks(used, on_plane, H_next, r_next);
+        stack_tracks(used, used_plane, H_next, r_next);
       }
       if (H_next.rows() == 0) {
         // Last iteration (or nothing triangulates at the new estimate): P from this K and H.

@@ -45,9 +45,18 @@ struct MsckfOptions {                  // NOLINT(clang-analyzer-optin.performanc
   int update_iterations{3};
   bool first_estimate_jacobians{
       false};  ///< FEJ: updates add no yaw information (consistency); not better measured yet
-  bool ground_plane{true};                 ///< with a range floor, downward tracks lie on it
-  double ground_plane_sigma_m{0.05};       ///< how flat the floor is assumed to be [m]
-  double ground_plane_min_down{0.7};       ///< camera axis·(−world z) needed to use the floor
+  bool ground_plane{true};            ///< with a range floor, downward tracks lie on it
+  double ground_plane_sigma_m{0.05};  ///< how flat the floor is assumed to be [m]
+  double ground_plane_min_down{0.7};  ///< camera axis·(−world z) needed to use the floor
+
+  /// A camera not looking down (forward) sees the floor too: tracks judged to lie on it
+  /// (MsckfFilter::floor_tracks, without the filter's scale) are held to the range's floor,
+  /// so their depth, and the scale, is metric.
+  bool ground_plane_tracks{true};
+  double ground_plane_member_band{0.05};      ///< floor = tracks within this fraction of its k
+  double ground_plane_member_parallax{0.02};  ///< baseline across the ray / distance, to judge
+  int ground_plane_member_min_tracks{5};      ///< fewer judged floor tracks = no floor this time
+
   double min_depth_m{0.1};                 ///< triangulated points nearer than this are rejected
   double max_depth_m{60.0};                ///< farther than this are rejected (no parallax)
   double init_still_accel_std_m_s2{0.15};  ///< accel std below this over the window = still
@@ -283,10 +292,12 @@ class MsckfFilter {
   void update_with_tracks(std::vector<Track>& tracks);
   /// Stacks the tracks' residuals and Jacobians at the current state (QR-compressed to at most
   /// the state's dimension); tracks that no longer triangulate are left out.
-  void stack_tracks(const std::vector<const Track*>& tracks, bool use_plane, MatX& H,
-                    VecX& r) const;
+  void stack_tracks(const std::vector<const Track*>& tracks, const std::vector<bool>& use_plane,
+                    MatX& H, VecX& r) const;
   /// Floor known and the camera looking down at it.
   [[nodiscard]] bool plane_usable() const;
+  /// Floor known and the camera not looking down: which of the tracks see the floor.
+  [[nodiscard]] std::vector<bool> floor_tracks(const std::vector<Track>& tracks) const;
 
   MsckfOptions options_;
   Iso3 T_body_cam_;

@@ -464,6 +464,76 @@ TEST(Update, IteratingTheUpdateReTriangulatesAtTheCorrectedSpeed) {
   }
 }
 
+// A forward camera over a floor the rangefinder has found, cruising with too little
+// acceleration to show the scale, its speed 10 % high. Returns the speed error after one feature
+// update over 11 clones and the floor tracks the update used.
+std::pair<double, int> forward_floor_update(bool floor_tracks) {
+  Scene scene;
+  scene.T_body_cam.linear() << 0, 0, 1, -1, 0, 0, 0, -1, 0;  // camera z along body x
+  scene.v_true = Vec3(1.0, 0.0, 0.0);
+  scene.a_true = Vec3(0.02, 0.0, 0.0);
+  scene.p0 = Vec3(0.0, 0.0, 1.3);
+  scene.points.clear();
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  for (int i = 0; i < 30; ++i) {  // the floor 2.5–6 m ahead
+    scene.points.emplace_back(2.5 + 3.5 * u(rng), -1.2 + 2.4 * u(rng), 0.0);
+  }
+  for (int i = 0; i < 30; ++i) {  // a side wall from 0.4 m up
+    scene.points.emplace_back(2.0 + 4.0 * u(rng), 1.5, 0.4 + 2.0 * u(rng));
+  }
+  MsckfOptions options;
+  options.max_clones = 11;
+  options.ground_plane_tracks = floor_tracks;
+  MsckfFilter filter(options, scene.T_body_cam);
+  ImuState s0;
+  s0.t_ns = kStart;
+  s0.p_world_m = scene.p0;
+  // 10 %: a free triangulation would put the floor 13 cm off; the scale-free test does not care.
+  s0.v_world_m_s = 1.1 * scene.v_true;
+  Mat15 P = Mat15::Zero();
+  P.block<3, 3>(kTheta, kTheta) = Mat3::Identity() * 1e-6;
+  P.block<3, 3>(kPos, kPos) = Mat3::Identity() * 1e-6;
+  P.block<3, 3>(kVel, kVel) = Mat3::Identity() * 0.04;
+  P.block<3, 3>(kBg, kBg) = Mat3::Identity() * 1e-8;
+  P.block<3, 3>(kBa, kBa) = Mat3::Identity() * 1e-4;
+  filter.initialize(s0, P);
+  RangeReading range;
+  range.t_sample_ns = kStart;
+  range.valid = true;
+  range.range_m = 1.3;
+  (void)filter.range_update(range);  // learns the floor at z = 0
+  const std::vector<uint64_t> ids = scene.ids();
+  int64_t t = kStart;
+  const uint64_t frames = 11;
+  for (uint64_t frame = 1; frame <= frames; ++frame) {
+    const auto xy = scene.advance(filter, t, frame);
+    if (!xy) return {-1.0, -1};
+    filter.update_features(frame, ids, *xy, true);
+  }
+  filter.update_features(frames + 1, {}, {}, false);
+  if (filter.stats().feature_updates != 1) return {-2.0, -1};
+  const double t_last = 0.05 * static_cast<double>(frames - 1);
+  return {(filter.state().v_world_m_s - scene.velocity(t_last)).norm(),
+          filter.stats().plane_features};
+}
+
+TEST(Update, AForwardCamerasFloorTracksGiveTheScale) {
+  const auto [err_free, floor_free] = forward_floor_update(false);
+  const auto [err_floor, floor_used] = forward_floor_update(true);
+  ASSERT_GE(err_free, 0.0) << "the rig did not run (" << err_free << ")";
+  ASSERT_GE(err_floor, 0.0) << "the rig did not run (" << err_floor << ")";
+  std::printf("speed error after the update: %.4f m/s free, %.4f m/s with %d floor tracks\n",
+              err_free, err_floor, floor_used);
+  EXPECT_EQ(floor_free, 0);
+  // Floor points only (30 here), none of the wall's (its lowest point is 0.4 m up).
+  EXPECT_GE(floor_used, 20);
+  EXPECT_LE(floor_used, 30);
+  // Without the floor the 10 % speed error is a scale the tracks cannot see.
+  EXPECT_GT(err_free, 0.05);
+  EXPECT_LT(err_floor, 0.2 * err_free);
+}
+
 // Information the filter holds about a rotation of the whole world about gravity (yaw), which
 // no camera or IMU can observe: Nᵀ P⁻¹ N, N = (δθ = e3, δp = e3×p, δv = e3×v) on the IMU and
 // (e3, e3×p) on each clone, all at the points the Jacobians were taken (after a propagation the
@@ -744,6 +814,13 @@ TEST(VioEngine, RejectsBadOptions) {
   auto e3 = VioEngine::create(o3, CameraCalibration{});
   ASSERT_FALSE(e3.has_value());
   EXPECT_NE(e3.error().message.find("unresolved_baseline_sigmas"), std::string::npos);
+  for (const double band : {0.0, 0.5}) {
+    VioOptions o5;
+    o5.filter.ground_plane_member_band = band;
+    auto e5 = VioEngine::create(o5, CameraCalibration{});
+    ASSERT_FALSE(e5.has_value()) << band;
+    EXPECT_NE(e5.error().message.find("ground_plane_member_band"), std::string::npos);
+  }
   for (const int iterations : {0, 11}) {
     VioOptions o4;
     o4.filter.update_iterations = iterations;

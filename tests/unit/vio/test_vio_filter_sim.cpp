@@ -154,11 +154,18 @@ TEST(VioSim, HoverWithRangefinderStaysPut) {
   EXPECT_LT(r.ate_rmse_m, 0.10);
 }
 
-// A forward camera with a downward rangefinder (the usual VIO build): the range is the body's
-// height over the floor whatever way the camera looks, so the engine must take it here too
-// (the bench's b_range: it halves the slow corridor's error). The flight leaves the ground's
-// height 1.3 m and weaves ±0.15 m; the readings must be used, not gated away.
-TEST(VioSim, ForwardCameraTakesTheDownwardRangefinderAsHeight) {
+// A forward camera with a downward rangefinder (the usual VIO build), in the corridor: the
+// flight leaves the ground's height 1.3 m and weaves ±0.15 m.
+struct ForwardRangeRun {
+  int outputs{0};
+  int frames_with_floor_tracks{0};  // updates that held some tracks to the floor
+  double max_height_error_m{0.0};   // height change against the truth's, from the first output
+  double last_height_sigma_m{0.0};
+  FilterStats stats;
+  int resets{0};
+};
+
+ForwardRangeRun forward_range_run(bool floor_tracks) {
   sim::SimOptions o = base_options();
   o.T_body_cam = sim::forward_T_body_cam();
   o.scene.kind = "corridor";
@@ -166,13 +173,15 @@ TEST(VioSim, ForwardCameraTakesTheDownwardRangefinderAsHeight) {
   o.height_m = 1.3;
   o.speed_m_s = 1.5;
   o.duration_s = 8.0;
+  ForwardRangeRun out;
   auto simulator = sim::Simulator::create(o);
-  ASSERT_TRUE(simulator.has_value()) << simulator.error().describe();
-  auto engine = VioEngine::create(VioOptions{}, sim::calibration_of(o));
-  ASSERT_TRUE(engine.has_value());
-  int outputs = 0;
-  double max_height_error_m = 0.0;
-  double last_height_sigma_m = 0.0;
+  EXPECT_TRUE(simulator.has_value()) << simulator.error().describe();
+  if (!simulator) return out;
+  VioOptions options;
+  options.filter.ground_plane_tracks = floor_tracks;
+  auto engine = VioEngine::create(options, sim::calibration_of(o));
+  EXPECT_TRUE(engine.has_value());
+  if (!engine) return out;
   std::optional<double> z0_est;
   std::optional<double> z0_true;
   while (auto frame = simulator->next_frame()) {
@@ -181,8 +190,9 @@ TEST(VioSim, ForwardCameraTakesTheDownwardRangefinderAsHeight) {
     for (const RangeReading& r : simulator->range_until(t_imu)) engine->add_range(r);
     const auto e = engine->add_frame(frame->frame);
     if (!e || e->state == EstimatorState::kFailed) continue;
-    ++outputs;
-    last_height_sigma_m = std::sqrt(e->pose_covariance(2, 2));
+    ++out.outputs;
+    if (engine->filter().stats().plane_features > 0) ++out.frames_with_floor_tracks;
+    out.last_height_sigma_m = std::sqrt(e->pose_covariance(2, 2));
     // Heights relative to the first output: the world's origin is the engine's start.
     const double z_est = e->T_world_body.translation().z();
     const double z_true = frame->truth.T_world_body.translation().z();
@@ -190,23 +200,47 @@ TEST(VioSim, ForwardCameraTakesTheDownwardRangefinderAsHeight) {
       z0_est = z_est;
       z0_true = z_true;
     }
-    max_height_error_m =
-        std::max(max_height_error_m, std::abs((z_est - *z0_est) - (z_true - *z0_true)));
+    out.max_height_error_m =
+        std::max(out.max_height_error_m, std::abs((z_est - *z0_est) - (z_true - *z0_true)));
   }
-  const FilterStats& st = engine->filter().stats();
+  out.stats = engine->filter().stats();
+  out.resets = engine->reset_counter();
   std::printf(
-      "[vio sim] corridor, forward + range: %d outputs, %d range updates, %d rejected, "
-      "max height error %.3f m, height sigma at the end %.3f m\n",
-      outputs, st.range_updates, st.range_rejected, max_height_error_m, last_height_sigma_m);
-  EXPECT_EQ(engine->reset_counter(), 0);
-  EXPECT_GT(outputs, 120);
+      "[vio sim] corridor, forward + range, floor tracks %s: %d outputs, %d range updates, %d "
+      "rejected, %d frames with floor tracks, max height error %.3f m, height sigma at the end "
+      "%.3f m\n",
+      floor_tracks ? "on" : "off", out.outputs, out.stats.range_updates, out.stats.range_rejected,
+      out.frames_with_floor_tracks, out.max_height_error_m, out.last_height_sigma_m);
+  return out;
+}
+
+// The range is the body's height over the floor whatever way the camera looks, so the engine
+// must take it here too (the bench's b_range). Floor tracks off: they would hold the height to
+// the learnt floor as well and hide whether the range's own updates count.
+TEST(VioSim, ForwardCameraTakesTheDownwardRangefinderAsHeight) {
+  const ForwardRangeRun r = forward_range_run(false);
+  EXPECT_EQ(r.resets, 0);
+  EXPECT_GT(r.outputs, 120);
+  EXPECT_EQ(r.frames_with_floor_tracks, 0);
   // One reading per frame after the first (which learns the floor); a few may fail the gate.
-  EXPECT_GT(st.range_updates, outputs * 8 / 10) << "rejected " << st.range_rejected;
-  EXPECT_LT(st.range_rejected, outputs / 10);
-  EXPECT_LT(max_height_error_m, 0.05);
+  EXPECT_GT(r.stats.range_updates, r.outputs * 8 / 10) << "rejected " << r.stats.range_rejected;
+  EXPECT_LT(r.stats.range_rejected, r.outputs / 10);
+  EXPECT_LT(r.max_height_error_m, 0.05);
   // What the updates add: vision alone holds the height to 0.020 m sigma after 8 s here (the
   // updates counted but not applied, measured), the range to 0.007 m.
-  EXPECT_LT(last_height_sigma_m, 0.012);
+  EXPECT_LT(r.last_height_sigma_m, 0.012);
+}
+
+// The same flight with the engine's default: the forward camera's floor tracks are found in the
+// rendered corridor (walls and all) and held to the range's floor, and nothing breaks for it.
+TEST(VioSim, ForwardCameraFindsTheFloorTracksInTheCorridor) {
+  const ForwardRangeRun r = forward_range_run(true);
+  EXPECT_EQ(r.resets, 0);
+  EXPECT_GT(r.outputs, 120);
+  // Rare, as measured: 2 frames of 153 in these 8 s, 5 of 273 in 14 s. An update needs 5 of
+  // its finished tracks in one floor cluster, and the start is slow.
+  EXPECT_GE(r.frames_with_floor_tracks, 1);
+  EXPECT_LT(r.max_height_error_m, 0.05);
 }
 
 // The diagnosis seam: the callback sees every frame's tracks before the filter, and what it
