@@ -305,7 +305,31 @@ struct Scene {
     }
     return xy;
   }
+  /// Tracks every point over `frames` frames from t = 0, then ends them all at once: one
+  /// update over all clones. False if a point left the view or no update happened.
+  bool track_window_and_update(MsckfFilter& filter, uint64_t frames) const {
+    const std::vector<uint64_t> point_ids = ids();
+    int64_t t = kStart;
+    for (uint64_t frame = 1; frame <= frames; ++frame) {
+      const auto xy = advance(filter, t, frame);
+      if (!xy) return false;
+      filter.update_features(frame, point_ids, *xy, true);
+    }
+    filter.update_features(frames + 1, {}, {}, false);
+    return filter.stats().feature_updates == 1;
+  }
 };
+
+/// The synthetic updates' start: pose and gyro bias near known, the velocity as given.
+Mat15 scene_covariance(double velocity_sigma_m_s) {
+  Mat15 P = Mat15::Zero();
+  P.block<3, 3>(kTheta, kTheta) = Mat3::Identity() * 1e-6;
+  P.block<3, 3>(kPos, kPos) = Mat3::Identity() * 1e-6;
+  P.block<3, 3>(kVel, kVel) = Mat3::Identity() * velocity_sigma_m_s * velocity_sigma_m_s;
+  P.block<3, 3>(kBg, kBg) = Mat3::Identity() * 1e-8;
+  P.block<3, 3>(kBa, kBa) = Mat3::Identity() * 1e-4;
+  return P;
+}
 
 TEST(Update, SyntheticSceneCorrectsVelocityWithPlausibleNees) {
   const Scene scene;
@@ -409,23 +433,9 @@ std::pair<double, double> creep_update(double unresolved_baseline_sigmas, int up
   s0.t_ns = kStart;
   s0.p_world_m = scene.p0;
   s0.v_world_m_s = Vec3(0.009, 0.004, 0.0);  // what the spell left: near zero, direction noise
-  Mat15 P = Mat15::Zero();
-  P.block<3, 3>(kTheta, kTheta) = Mat3::Identity() * 1e-6;
-  P.block<3, 3>(kPos, kPos) = Mat3::Identity() * 1e-6;
-  P.block<3, 3>(kVel, kVel) = Mat3::Identity() * 0.012 * 0.012;
-  P.block<3, 3>(kBg, kBg) = Mat3::Identity() * 1e-8;
-  P.block<3, 3>(kBa, kBa) = Mat3::Identity() * 1e-4;
-  filter.initialize(s0, P);
-  const std::vector<uint64_t> ids = scene.ids();
-  int64_t t = kStart;
+  filter.initialize(s0, scene_covariance(0.012));
   const uint64_t frames = 11;
-  for (uint64_t frame = 1; frame <= frames; ++frame) {
-    const auto xy = scene.advance(filter, t, frame);
-    if (!xy) return {-1.0, -1.0};
-    filter.update_features(frame, ids, *xy, true);
-  }
-  filter.update_features(frames + 1, {}, {}, false);
-  if (filter.stats().feature_updates != 1) return {-2.0, -2.0};
+  if (!scene.track_window_and_update(filter, frames)) return {-1.0, -1.0};
   const double t_last = 0.05 * static_cast<double>(frames - 1);
   const Vec3 v_err = filter.state().v_world_m_s - scene.velocity(t_last);
   const Mat3 Pv = filter.covariance().block<3, 3>(kVel, kVel);
@@ -491,28 +501,14 @@ std::pair<double, int> forward_floor_update(bool floor_tracks) {
   s0.p_world_m = scene.p0;
   // 10 %: a free triangulation would put the floor 13 cm off; the scale-free test does not care.
   s0.v_world_m_s = 1.1 * scene.v_true;
-  Mat15 P = Mat15::Zero();
-  P.block<3, 3>(kTheta, kTheta) = Mat3::Identity() * 1e-6;
-  P.block<3, 3>(kPos, kPos) = Mat3::Identity() * 1e-6;
-  P.block<3, 3>(kVel, kVel) = Mat3::Identity() * 0.04;
-  P.block<3, 3>(kBg, kBg) = Mat3::Identity() * 1e-8;
-  P.block<3, 3>(kBa, kBa) = Mat3::Identity() * 1e-4;
-  filter.initialize(s0, P);
+  filter.initialize(s0, scene_covariance(0.2));
   RangeReading range;
   range.t_sample_ns = kStart;
   range.valid = true;
   range.range_m = 1.3;
   (void)filter.range_update(range);  // learns the floor at z = 0
-  const std::vector<uint64_t> ids = scene.ids();
-  int64_t t = kStart;
   const uint64_t frames = 11;
-  for (uint64_t frame = 1; frame <= frames; ++frame) {
-    const auto xy = scene.advance(filter, t, frame);
-    if (!xy) return {-1.0, -1};
-    filter.update_features(frame, ids, *xy, true);
-  }
-  filter.update_features(frames + 1, {}, {}, false);
-  if (filter.stats().feature_updates != 1) return {-2.0, -1};
+  if (!scene.track_window_and_update(filter, frames)) return {-1.0, -1};
   const double t_last = 0.05 * static_cast<double>(frames - 1);
   return {(filter.state().v_world_m_s - scene.velocity(t_last)).norm(),
           filter.stats().plane_features};
