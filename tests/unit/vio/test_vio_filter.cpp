@@ -800,29 +800,24 @@ TEST(VioEngine, RejectsBadOptions) {
   auto engine = VioEngine::create(VioOptions{}, camera);
   ASSERT_FALSE(engine.has_value());
   EXPECT_NE(engine.error().message.find("focal"), std::string::npos);
-  VioOptions options;
-  options.filter.max_clones = 1;
-  auto e2 = VioEngine::create(options, CameraCalibration{});
-  ASSERT_FALSE(e2.has_value());
-  EXPECT_NE(e2.error().message.find("max_clones"), std::string::npos);
-  VioOptions o3;
-  o3.filter.unresolved_baseline_sigmas = -1.0;
-  auto e3 = VioEngine::create(o3, CameraCalibration{});
-  ASSERT_FALSE(e3.has_value());
-  EXPECT_NE(e3.error().message.find("unresolved_baseline_sigmas"), std::string::npos);
+  // Each bad filter option is refused with an error that names it.
+  const auto expect_refused = [](const auto& set, const char* name) {
+    VioOptions options;
+    set(options.filter);
+    auto e = VioEngine::create(options, CameraCalibration{});
+    ASSERT_FALSE(e.has_value()) << name;
+    EXPECT_NE(e.error().message.find(name), std::string::npos) << e.error().message;
+  };
+  expect_refused([](MsckfOptions& f) { f.max_clones = 1; }, "max_clones");
+  expect_refused([](MsckfOptions& f) { f.unresolved_baseline_sigmas = -1.0; },
+                 "unresolved_baseline_sigmas");
   for (const double band : {0.0, 0.5}) {
-    VioOptions o5;
-    o5.filter.ground_plane_member_band = band;
-    auto e5 = VioEngine::create(o5, CameraCalibration{});
-    ASSERT_FALSE(e5.has_value()) << band;
-    EXPECT_NE(e5.error().message.find("ground_plane_member_band"), std::string::npos);
+    expect_refused([band](MsckfOptions& f) { f.ground_plane_member_band = band; },
+                   "ground_plane_member_band");
   }
   for (const int iterations : {0, 11}) {
-    VioOptions o4;
-    o4.filter.update_iterations = iterations;
-    auto e4 = VioEngine::create(o4, CameraCalibration{});
-    ASSERT_FALSE(e4.has_value()) << iterations;
-    EXPECT_NE(e4.error().message.find("update_iterations"), std::string::npos);
+    expect_refused([iterations](MsckfOptions& f) { f.update_iterations = iterations; },
+                   "update_iterations");
   }
 }
 

@@ -158,7 +158,7 @@ TEST(VioSim, HoverWithRangefinderStaysPut) {
 // flight leaves the ground's height 1.3 m and weaves ±0.15 m.
 struct ForwardRangeRun {
   int outputs{0};
-  int frames_with_floor_tracks{0};  // updates that held some tracks to the floor
+  int frames_with_floor_tracks{0};  // frames whose latest update held tracks to the floor
   double max_height_error_m{0.0};   // height change against the truth's, from the first output
   double last_height_sigma_m{0.0};
   FilterStats stats;
