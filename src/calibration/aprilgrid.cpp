@@ -37,7 +37,7 @@ std::vector<bool> tag_cells(const apriltag_family_t& fam, int id, int border_bit
     const bool white = ((code >> (fam.nbits - i - 1U)) & 1U) != 0U;
     const int x = static_cast<int>(fam.bit_x[i]) + offset;
     const int y = static_cast<int>(fam.bit_y[i]) + offset;
-    black[static_cast<size_t>(y * side + x)] = !white;
+    black[(static_cast<size_t>(y) * static_cast<size_t>(side)) + static_cast<size_t>(x)] = !white;
   }
   return black;
 }
@@ -52,18 +52,20 @@ std::vector<BlackRect> black_rects(const AprilGrid& g) {
   for (int id = 0; id < g.tag_count(); ++id) {
     const auto cells = tag_cells(*fam, id, g.border_bits);
     const double tx = (id % g.cols) * g.pitch_m();
-    const double ty = (id / g.cols) * g.pitch_m();
+    const int tag_row = id / g.cols;
+    const double ty = tag_row * g.pitch_m();
     for (int r = 0; r < side; ++r) {
       // Row r counts from the top of the tag; the board y axis points up.
       const double y1 = ty + g.tag_size_m - r * bit;
+      const auto row = static_cast<size_t>(r) * static_cast<size_t>(side);
       int c = 0;
       while (c < side) {
-        if (!cells[static_cast<size_t>(r * side + c)]) {
+        if (!cells[row + static_cast<size_t>(c)]) {
           ++c;
           continue;
         }
         const int start = c;
-        while (c < side && cells[static_cast<size_t>(r * side + c)]) ++c;
+        while (c < side && cells[row + static_cast<size_t>(c)]) ++c;
         rects.push_back({tx + start * bit, y1 - bit, tx + c * bit, y1});
       }
     }
@@ -107,7 +109,8 @@ std::string fmt_num(double v) {
 
 std::array<Vec3, 4> AprilGrid::tag_corners(int id) const {
   const double x = (id % cols) * pitch_m();
-  const double y = (id / cols) * pitch_m();
+  const int tag_row = id / cols;
+  const double y = tag_row * pitch_m();
   const double s = tag_size_m;
   return {Vec3(x, y, 0.0), Vec3(x + s, y, 0.0), Vec3(x + s, y + s, 0.0), Vec3(x, y + s, 0.0)};
 }
