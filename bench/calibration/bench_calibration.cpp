@@ -13,6 +13,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
+#include <cstdlib>
 #include <numeric>
 #include <opencv2/imgcodecs.hpp>
 #include <vector>
@@ -71,7 +72,7 @@ void accuracy_study(int runs) {
   std::printf("%4s %8s %8s %7s %7s %7s %8s %8s %6s\n", "seed", "fx%", "fy%", "cx px", "cy px",
               "rms px", "shift ms", "err ms", "used");
   for (int k = 0; k < runs; ++k) {
-    const auto seed = static_cast<uint64_t>(1000 + k);
+    const auto seed = uint64_t{1000} + static_cast<uint64_t>(k);
     const auto o = random_options(seed);
     auto s = testing::simulate_session(o, seed);
     if (!s) {
@@ -142,7 +143,7 @@ void search_study(int runs) {
   std::vector<double> e_grid, e_golden;
   int grid_fail = 0, golden_fail = 0;
   for (int k = 0; k < runs; ++k) {
-    const auto seed = static_cast<uint64_t>(5000 + k);
+    const auto seed = uint64_t{5000} + static_cast<uint64_t>(k);
     auto s = testing::simulate_session(o, seed);
     if (!s) continue;
     sim::Rng rng(seed);
@@ -186,7 +187,7 @@ const SpeedFixture& fixture() {
 
 void BM_Runner25Frames(benchmark::State& state) {
   const auto& in = fixture().input;
-  for (auto _ : state) {
+  for (auto _ : state) {  // NOLINT(clang-analyzer-deadcode.DeadStores): Google Benchmark's loop
     auto r = run_calibration(in, RunnerOptions{}, nullptr);
     if (!r) state.SkipWithError(r.error().message.c_str());
     benchmark::DoNotOptimize(r);
@@ -197,7 +198,7 @@ BENCHMARK(BM_Runner25Frames)->Unit(benchmark::kMillisecond)->Iterations(3);
 void BM_DetectionOnly25Frames(benchmark::State& state) {
   const auto& in = fixture().input;
   auto det = BoardDetector::create(*in.target, DetectorOptions{});
-  for (auto _ : state) {
+  for (auto _ : state) {  // NOLINT(clang-analyzer-deadcode.DeadStores): Google Benchmark's loop
     for (const auto& f : in.frames) {
       const cv::Mat buf(1, static_cast<int>(f.png.size()), CV_8U, const_cast<char*>(f.png.data()));
       benchmark::DoNotOptimize((*det)->detect(cv::imdecode(buf, cv::IMREAD_GRAYSCALE)));
@@ -211,8 +212,16 @@ BENCHMARK(BM_DetectionOnly25Frames)->Unit(benchmark::kMillisecond)->Iterations(3
 int main(int argc, char** argv) {
   int runs = 20;
   for (int i = 1; i < argc; ++i) {
-    if (std::string_view(argv[i]).rfind("--runs=", 0) == 0)
-      runs = std::max(1, std::atoi(argv[i] + 7));
+    if (std::string_view(argv[i]).rfind("--runs=", 0) == 0) {
+      char* end = nullptr;
+      const long n = std::strtol(argv[i] + 7, &end, 10);
+      if (end == argv[i] + 7 || *end != '\0' || n < 1 || n > 100000) {
+        std::fprintf(stderr, "bench_calibration: --runs wants a count in 1..100000, got '%s'\n",
+                     argv[i] + 7);
+        return 2;
+      }
+      runs = static_cast<int>(n);
+    }
   }
   accuracy_study(runs);
   search_study(runs);

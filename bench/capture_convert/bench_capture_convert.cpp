@@ -59,7 +59,7 @@ const std::vector<uint8_t>& yuyv() {
 void BM_MjpegBaselineImdecodeColorThenGray(benchmark::State& state) {
   const cv::Mat raw(1, static_cast<int>(jpeg422().size()), CV_8UC1,
                     const_cast<uint8_t*>(jpeg422().data()));
-  for (auto _ : state) {
+  for (auto _ : state) {  // NOLINT(clang-analyzer-deadcode.DeadStores): Google Benchmark's loop
     cv::Mat bgr = cv::imdecode(raw, cv::IMREAD_COLOR);
     cv::Mat gray;
     cv::cvtColor(bgr, gray, cv::COLOR_BGR2GRAY);
@@ -70,7 +70,7 @@ BENCHMARK(BM_MjpegBaselineImdecodeColorThenGray)->Unit(benchmark::kMillisecond);
 
 void BM_MjpegTurboGray(benchmark::State& state) {
   vn::capture::JpegGrayDecoder dec;
-  for (auto _ : state) {
+  for (auto _ : state) {  // NOLINT(clang-analyzer-deadcode.DeadStores): Google Benchmark's loop
     auto gray = dec.decode(jpeg422(), kW, kH);
     benchmark::DoNotOptimize(gray->data);
   }
@@ -79,7 +79,7 @@ BENCHMARK(BM_MjpegTurboGray)->Unit(benchmark::kMillisecond);
 
 void BM_YuyvBaselineCvtColor(benchmark::State& state) {
   const cv::Mat packed(kH, kW, CV_8UC2, const_cast<uint8_t*>(yuyv().data()));
-  for (auto _ : state) {
+  for (auto _ : state) {  // NOLINT(clang-analyzer-deadcode.DeadStores): Google Benchmark's loop
     cv::Mat gray;
     cv::cvtColor(packed, gray, cv::COLOR_YUV2GRAY_YUYV);
     benchmark::DoNotOptimize(gray.data);
@@ -88,7 +88,7 @@ void BM_YuyvBaselineCvtColor(benchmark::State& state) {
 BENCHMARK(BM_YuyvBaselineCvtColor)->Unit(benchmark::kMillisecond);
 
 void BM_YuyvLumaPlane(benchmark::State& state) {
-  for (auto _ : state) {
+  for (auto _ : state) {  // NOLINT(clang-analyzer-deadcode.DeadStores): Google Benchmark's loop
     auto gray = vn::capture::yuyv_to_gray(yuyv(), kW, kH, 2 * kW);
     benchmark::DoNotOptimize(gray->data);
   }

@@ -68,7 +68,7 @@ std::vector<Result> g_results;
 constexpr int kQualityGate = 50;
 
 void run_sequence(benchmark::State& state, const Sequence& seq) {
-  for (auto _ : state) {
+  for (auto _ : state) {  // NOLINT(clang-analyzer-deadcode.DeadStores): Google Benchmark's loop
     vn::sim::SimOptions o;
     o.duration_s = 10.0;
     o.seed = 11;

@@ -93,7 +93,7 @@ void BM_Ours(benchmark::State& state) {
   }
   size_t k = 0;
   int64_t inliers = 0;
-  for (auto _ : state) {
+  for (auto _ : state) {  // NOLINT(clang-analyzer-deadcode.DeadStores): Google Benchmark's loop
     auto m = proc->process(seq[k++ % seq.size()]);
     benchmark::DoNotOptimize(m);
     inliers += m ? m->inliers : 0;
@@ -110,7 +110,7 @@ void BM_Reference(benchmark::State& state) {
   vn::flow::ReferenceFlow ref(o);
   size_t k = 0;
   int64_t tracked = 0;
-  for (auto _ : state) {
+  for (auto _ : state) {  // NOLINT(clang-analyzer-deadcode.DeadStores): Google Benchmark's loop
     auto m = ref.process(seq[k++ % seq.size()]);
     benchmark::DoNotOptimize(m);
     tracked += m.tracked;
@@ -126,7 +126,7 @@ void BM_PyramidOnly(benchmark::State& state) {
   const vn::flow::FlowOptions o;
   std::vector<cv::Mat> pyr;
   size_t k = 0;
-  for (auto _ : state) {
+  for (auto _ : state) {  // NOLINT(clang-analyzer-deadcode.DeadStores): Google Benchmark's loop
     cv::buildOpticalFlowPyramid(seq[k++ % seq.size()], pyr,
                                 cv::Size(o.lk_window_px, o.lk_window_px), o.pyramid_levels, false);
     benchmark::DoNotOptimize(pyr.data());

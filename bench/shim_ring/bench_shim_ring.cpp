@@ -19,10 +19,12 @@ struct Shape {
   vn::shim::PixelFormat format;
   std::size_t bytes;
 };
-constexpr Shape kVga{640, 480, 640, vn::shim::PixelFormat::kGray8, 640u * 480u};
-constexpr Shape kHd{1280, 720, 1280, vn::shim::PixelFormat::kNv12, 1280u * 720u * 3u / 2u};
+constexpr Shape kVga{640, 480, 640, vn::shim::PixelFormat::kGray8, std::size_t{640} * 480};
+constexpr Shape kHd{1280, 720, 1280, vn::shim::PixelFormat::kNv12, std::size_t{1280} * 720 * 3 / 2};
 
-const Shape& shape(int64_t i) { return i == 0 ? kVga : kHd; }
+const Shape& shape(int64_t i) {
+  return i == 0 ? kVga : kHd;
+}
 
 std::vector<uint8_t> image(std::size_t n) {
   std::vector<uint8_t> px(n);
@@ -34,7 +36,7 @@ void BM_BaselineMemcpyInAndOut(benchmark::State& state) {
   const Shape& s = shape(state.range(0));
   const auto src = image(s.bytes);
   std::vector<uint8_t> shared(s.bytes), out(s.bytes);
-  for (auto _ : state) {
+  for (auto _ : state) {  // NOLINT(clang-analyzer-deadcode.DeadStores): Google Benchmark's loop
     std::memcpy(shared.data(), src.data(), s.bytes);
     benchmark::ClobberMemory();
     std::memcpy(out.data(), shared.data(), s.bytes);
@@ -60,7 +62,7 @@ void BM_RingWriteThenRead(benchmark::State& state) {
     return;
   }
   std::vector<uint8_t> out;
-  for (auto _ : state) {
+  for (auto _ : state) {  // NOLINT(clang-analyzer-deadcode.DeadStores): Google Benchmark's loop
     auto info = w->write(s.w, s.h, s.stride, s.format, 0, src);
     auto got = r->read_slot(info->slot, info->seq, out);
     benchmark::DoNotOptimize(got);
@@ -97,10 +99,11 @@ int main(int argc, char** argv) {
     const auto b = reporter.ns_.find(std::string("BM_BaselineMemcpyInAndOut/") + arg);
     const auto o = reporter.ns_.find(std::string("BM_RingWriteThenRead/") + arg);
     if (b == reporter.ns_.end() || o == reporter.ns_.end() || o->second <= 0.0) continue;
-    std::printf("%s: ring %.0f frames/s (%.1f us) vs memcpy baseline %.0f frames/s (%.1f us): "
-                "ring costs %.2fx the baseline\n",
-                arg[0] == '0' ? "640x480 GRAY8" : "1280x720 NV12", 1e9 / o->second,
-                o->second / 1e3, 1e9 / b->second, b->second / 1e3, o->second / b->second);
+    std::printf(
+        "%s: ring %.0f frames/s (%.1f us) vs memcpy baseline %.0f frames/s (%.1f us): "
+        "ring costs %.2fx the baseline\n",
+        arg[0] == '0' ? "640x480 GRAY8" : "1280x720 NV12", 1e9 / o->second, o->second / 1e3,
+        1e9 / b->second, b->second / 1e3, o->second / b->second);
   }
   benchmark::Shutdown();
   return 0;

@@ -40,7 +40,7 @@ void BM_RemapBaseline(benchmark::State& state) {
     }
   }
   cv::Mat dst;
-  for (auto _ : state) {
+  for (auto _ : state) {  // NOLINT(clang-analyzer-deadcode.DeadStores): Google Benchmark's loop
     cv::remap(src, dst, map_x, map_y, cv::INTER_LINEAR, cv::BORDER_REFLECT);
     benchmark::DoNotOptimize(dst.data);
   }
@@ -55,7 +55,7 @@ void BM_Render(benchmark::State& state) {
   const Renderer renderer(camera, vn::sim::procedural_ground_texture(7, 0.6), 200);
   cv::Mat out;
   double t = 0.0;
-  for (auto _ : state) {
+  for (auto _ : state) {  // NOLINT(clang-analyzer-deadcode.DeadStores): Google Benchmark's loop
     renderer.render(camera_pose(height_m, t), out);
     benchmark::DoNotOptimize(out.data);
     t += 1.0 / 30.0;
@@ -76,7 +76,7 @@ void BM_NextFrame(benchmark::State& state) {
     state.SkipWithError(sim.error().describe().c_str());
     return;
   }
-  for (auto _ : state) {
+  for (auto _ : state) {  // NOLINT(clang-analyzer-deadcode.DeadStores): Google Benchmark's loop
     auto f = sim->next_frame();
     benchmark::DoNotOptimize(f);
   }

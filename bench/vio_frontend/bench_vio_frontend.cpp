@@ -45,7 +45,7 @@ const Sequence& sequence() {
   auto sim = vn::sim::Simulator::create(o);
   if (!sim) {
     std::fprintf(stderr, "bench_vio_frontend: %s\n", sim.error().message.c_str());
-    std::exit(1);
+    return seq;  // empty: each benchmark reports the error
   }
   std::vector<cv::Mat> out;
   std::vector<vn::Mat3> R_world_cam;
@@ -69,12 +69,16 @@ const Sequence& sequence() {
 
 void BM_FeatureTracker(benchmark::State& state) {
   const Sequence& seq = sequence();
+  if (seq.images.empty()) {
+    state.SkipWithError("the simulator could not make the sequence");
+    return;
+  }
   vn::vio::FeatureTracker tracker(vn::vio::TrackerOptions{}, seq.camera);
   const bool gyro = state.range(0) != 0;
   std::size_t k = 0;
   int64_t features = 0;
   int64_t carried = 0;
-  for (auto _ : state) {
+  for (auto _ : state) {  // NOLINT(clang-analyzer-deadcode.DeadStores): Google Benchmark's loop
     const std::size_t i = k++ % seq.images.size();
     std::optional<vn::Mat3> R;
     if (gyro) R = seq.R_cur_prev_cam[i];
@@ -92,6 +96,10 @@ void BM_FeatureTracker(benchmark::State& state) {
 // The textbook front end (VINS-Mono's feature_tracker without its image equalisation).
 void BM_Baseline(benchmark::State& state) {
   const Sequence& seq = sequence();
+  if (seq.images.empty()) {
+    state.SkipWithError("the simulator could not make the sequence");
+    return;
+  }
   const vn::vio::TrackerOptions o;
   const cv::Mat K = (cv::Mat_<double>(3, 3) << seq.camera.fx, 0, seq.camera.cx, 0, seq.camera.fy,
                      seq.camera.cy, 0, 0, 1);
@@ -101,7 +109,7 @@ void BM_Baseline(benchmark::State& state) {
   std::vector<cv::Point2f> pts;
   std::size_t k = 0;
   int64_t features = 0;
-  for (auto _ : state) {
+  for (auto _ : state) {  // NOLINT(clang-analyzer-deadcode.DeadStores): Google Benchmark's loop
     const cv::Mat& cur = seq.images[k++ % seq.images.size()];
     if (!prev.empty() && !pts.empty()) {
       std::vector<cv::Point2f> next;
