@@ -81,6 +81,7 @@ RunResult run(const sim::SimOptions& sim_options, const VioOptions& vio_options,
     if (last_truth) out.path_length_m += (p_true - *last_truth).norm();
     last_truth = p_true;
     if (!e) continue;
+    // NOLINTNEXTLINE(concurrency-mt-unsafe): a debug switch; no test here sets the environment
     if (std::getenv("VN_VIO_DEBUG") != nullptr) {
       const FilterStats& st = engine->filter().stats();
       std::printf(
