@@ -654,8 +654,11 @@ Result<VioEngine> VioEngine::create(const VioOptions& options, const CameraCalib
   if (!(f.ground_plane_member_band > 0.0 && f.ground_plane_member_band < 0.5) ||
       !(f.ground_plane_member_parallax > 0.0) || f.ground_plane_member_min_tracks < 1) {
     return fail(ErrorCode::kInvalidArgument,
-                "vio filter: ground_plane_member_band must be in (0, 0.5), "
-                "ground_plane_member_parallax > 0, ground_plane_member_min_tracks >= 1");
+                "vio filter: ground_plane_member_band must be in (0, 0.5), got {}; "
+                "ground_plane_member_parallax > 0, got {}; ground_plane_member_min_tracks >= 1, "
+                "got {}",
+                f.ground_plane_member_band, f.ground_plane_member_parallax,
+                f.ground_plane_member_min_tracks);
   }
   if (f.update_iterations < 1 || f.update_iterations > 10) {
     return fail(ErrorCode::kInvalidArgument, "vio filter.update_iterations: must be 1..10, got {}",
